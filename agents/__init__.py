@@ -1,0 +1,1 @@
+"""Training and evaluation (PPO, clip samplers, evaluation metrics): arrives with F4."""

@@ -1,0 +1,1 @@
+"""The ``bench`` command line and the benchmarks behind ``bench perf``."""

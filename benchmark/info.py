@@ -1,0 +1,69 @@
+"""``bench info``: versions, available backends, and where data and runs live."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import platform
+from typing import Any
+
+PACKAGES = (
+    "quadmimic",
+    "numpy",
+    "mujoco",
+    "pybullet",
+    "gymnasium",
+    "stable-baselines3",
+    "torch",
+    "pandas",
+    "matplotlib",
+    "rerun-sdk",
+    "optuna",
+)
+
+
+def collect() -> dict[str, Any]:
+    from quadmimic import assets
+    from quadmimic.envs.backends import available_backends
+
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            versions[name] = None
+    try:
+        urdf = str(assets.a1_urdf_path())
+    except assets.AssetNotFoundError as exc:
+        urdf = f"missing: {exc}"
+    home = assets.data_home()
+    return {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "packages": versions,
+        "backends": available_backends(),
+        "a1_urdf": urdf,
+        "data_home": str(home),
+        "data_home_from": assets.HOME_ENV + " (default ~/.quadmimic)",
+        "motions_dir": str(home / "motions"),
+        "runs_dir": str(home / "runs"),
+    }
+
+
+def render(info: dict[str, Any]) -> str:
+    lines = [
+        f"quadmimic {info['packages']['quadmimic']}  (python {info['python']}, {info['platform']})",
+        "",
+        "packages:",
+    ]
+    for name, version in info["packages"].items():
+        lines.append(f"  {name:<18} {version or 'not installed'}")
+    lines.append("backends:")
+    for name, ok in info["backends"].items():
+        lines.append(f"  {name:<18} {'available' if ok else 'not installed'}")
+    lines += [
+        f"A1 URDF:      {info['a1_urdf']}",
+        f"data home:    {info['data_home']}   (set by {info['data_home_from']})",
+        f"motions:      {info['motions_dir']}",
+        f"runs:         {info['runs_dir']}",
+    ]
+    return "\n".join(lines)

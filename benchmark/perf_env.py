@@ -1,0 +1,182 @@
+"""``bench perf env``: env control steps/s against the engine's raw stepping rate.
+
+One run measures, in interleaved rounds so machine noise hits all alike:
+- raw: ``mj_step`` of the same compiled model on one thread (the physical limit), expressed
+  as control steps/s = mj_steps/s ÷ substeps;
+- the batched env at each N (random actions around the nominal pose, finished envs reset),
+  with its ratio to raw and the share of its time spent inside the physics call;
+- the speed-up at the largest N from the second thread.
+Reported numbers are medians over rounds; ratios are medians of per-round ratios.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Any
+
+import numpy as np
+
+from quadmimic.envs.config import TaskConfig, override
+from quadmimic.envs.motion.builtin import stand_clip, trot_clip
+from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.registry import make
+from quadmimic.envs.robot import NOMINAL_POSE
+
+TARGET_N = 32
+TARGET_RATIO = 0.75
+
+
+def _raw_mujoco_rate(config: TaskConfig, seconds: float) -> float:
+    import mujoco
+
+    from quadmimic.envs.backends.mujoco_model import MujocoModelSpec, build_model, nominal_qpos
+    from quadmimic.envs.motion.builtin import standing_height
+
+    sim = config.sim
+    model = build_model(
+        MujocoModelSpec(
+            sim.timestep, sim.friction, sim.kp, sim.kd, contact_timeconst=sim.contact_timeconst
+        )
+    )
+    data = mujoco.MjData(model)
+    data.qpos[:] = nominal_qpos(standing_height(), NOMINAL_POSE)
+    rng = np.random.default_rng(0)
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        data.ctrl[:] = NOMINAL_POSE + rng.normal(0.0, 0.1, 12)
+        mujoco.mj_step(model, data, sim.substeps)
+        steps += sim.substeps
+    return steps / (time.perf_counter() - start)
+
+
+class _TimedBackend:
+    """Wraps a backend to accumulate the time spent in its step call."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.seconds = 0.0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def step(self, targets):
+        start = time.perf_counter()
+        out = self.inner.step(targets)
+        self.seconds += time.perf_counter() - start
+        return out
+
+
+def _env_rate(env, seconds: float) -> tuple[float, float]:
+    rng = np.random.default_rng(0)
+    env.reset()
+    timed = _TimedBackend(env.backend)
+    env.backend = timed
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        result = env.step(rng.normal(0.0, 0.1, (env.num_envs, 12)))
+        done = result.terminated | result.truncated
+        if done.any():
+            env.reset(np.flatnonzero(done))
+        steps += env.num_envs
+    elapsed = time.perf_counter() - start
+    env.backend = timed.inner
+    return steps / elapsed, timed.seconds / elapsed
+
+
+def run(
+    backend: str = "mujoco",
+    num_envs: tuple[int, ...] = (1, 8, 32),
+    seconds: float = 1.5,
+    repeats: int = 3,
+    overrides: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    if backend != "mujoco":
+        raise ValueError(f"bench perf env: backend {backend!r} arrives with F3; use mujoco")
+    config = override(TaskConfig(), overrides or {})
+    motions = MotionLibrary([stand_clip(), trot_clip()])
+    substeps = config.sim.substeps
+    largest = max(num_envs)
+    envs = {
+        n: make("a1_imitation", motions, num_envs=n, backend=backend, config=config, seed=0)
+        for n in num_envs
+    }
+    single = make(
+        "a1_imitation",
+        motions,
+        num_envs=largest,
+        backend=backend,
+        seed=0,
+        config=override(config, {"sim.num_threads": 1}),
+    )
+    raw_rates, rates, shares, ratios, single_rates = (
+        [],
+        {n: [] for n in num_envs},
+        {n: [] for n in num_envs},
+        {n: [] for n in num_envs},
+        [],
+    )
+    try:
+        for _ in range(repeats):
+            raw = _raw_mujoco_rate(config, seconds) / substeps
+            raw_rates.append(raw)
+            for n, env in envs.items():
+                rate, share = _env_rate(env, seconds)
+                rates[n].append(rate)
+                shares[n].append(share)
+                ratios[n].append(rate / raw)
+            single_rates.append(_env_rate(single, seconds)[0])
+    finally:
+        for env in (*envs.values(), single):
+            env.close()
+    raw_median = statistics.median(raw_rates)
+    per_n = {
+        str(n): {
+            "steps_per_s": round(statistics.median(rates[n]), 1),
+            "raw_steps_per_s": round(raw_median, 1),
+            "ratio": round(statistics.median(ratios[n]), 3),
+            "physics_share": round(statistics.median(shares[n]), 3),
+        }
+        for n in num_envs
+    }
+    speedup = statistics.median(r / s for r, s in zip(rates[largest], single_rates, strict=True))
+    target_met = None
+    if str(TARGET_N) in per_n:
+        target_met = per_n[str(TARGET_N)]["ratio"] >= TARGET_RATIO
+    return {
+        "backend": backend,
+        "timestep": config.sim.timestep,
+        "substeps": substeps,
+        "threads": config.sim.num_threads,
+        "repeats": repeats,
+        "seconds_per_measurement": seconds,
+        "raw_mj_steps_per_s": round(raw_median * substeps, 1),
+        "raw_steps_per_s": round(raw_median, 1),
+        "num_envs": per_n,
+        "second_core_speedup": {"num_envs": largest, "ratio": round(speedup, 3)},
+        "target": {"num_envs": TARGET_N, "ratio": TARGET_RATIO, "met": target_met},
+    }
+
+
+def render(result: dict[str, Any]) -> str:
+    lines = [
+        f"backend {result['backend']}: timestep {result['timestep']} s, {result['substeps']} "
+        f"substeps per control step, {result['threads']} threads, medians of {result['repeats']}",
+        f"raw mj_step (1 thread): {result['raw_mj_steps_per_s']:.0f} steps/s "
+        f"= {result['raw_steps_per_s']:.0f} control steps/s",
+        f"{'N':>4} {'env steps/s':>12} {'ratio to raw':>13} {'physics share':>14}",
+    ]
+    for n, row in result["num_envs"].items():
+        lines.append(
+            f"{n:>4} {row['steps_per_s']:>12.0f} {row['ratio']:>13.2f} "
+            f"{row['physics_share']:>14.2f}"
+        )
+    sc = result["second_core_speedup"]
+    lines.append(f"second core speed-up at N={sc['num_envs']}: x{sc['ratio']:.2f}")
+    target = result["target"]
+    if target["met"] is not None:
+        lines.append(
+            f"target ratio >= {target['ratio']} at N={target['num_envs']}: "
+            f"{'met' if target['met'] else 'NOT met'}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,47 @@
+"""Physics backends, imported lazily by name so a missing engine only fails when asked for."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+
+from quadmimic.envs.backends.base import BackendParams, PhysicsBackend, SimState, StepContacts
+
+# name -> (module, class, engine module whose presence makes the backend available)
+BACKENDS = {
+    "mujoco": ("quadmimic.envs.backends.mujoco_backend", "MujocoBackend", "mujoco"),
+}
+
+
+class BackendUnavailableError(RuntimeError):
+    """The requested backend's engine is not installed, or the name is unknown."""
+
+
+def available_backends() -> dict[str, bool]:
+    """Backend name -> whether its engine can be imported here (without importing it)."""
+    return {
+        name: importlib.util.find_spec(engine) is not None
+        for name, (_, _, engine) in BACKENDS.items()
+    }
+
+
+def create_backend(name: str, num_envs: int, params: BackendParams) -> PhysicsBackend:
+    if name not in BACKENDS:
+        raise BackendUnavailableError(f"unknown backend {name!r} (known: {', '.join(BACKENDS)})")
+    module_name, class_name, engine = BACKENDS[name]
+    if importlib.util.find_spec(engine) is None:
+        raise BackendUnavailableError(f"backend {name!r} needs the '{engine}' package")
+    backend_class = getattr(importlib.import_module(module_name), class_name)
+    return backend_class(num_envs, params)
+
+
+__all__ = [
+    "BACKENDS",
+    "BackendParams",
+    "BackendUnavailableError",
+    "PhysicsBackend",
+    "SimState",
+    "StepContacts",
+    "available_backends",
+    "create_backend",
+]

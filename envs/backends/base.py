@@ -1,0 +1,80 @@
+"""The contract between the task and a physics engine.
+
+A backend only simulates: it holds N robots, accepts a generalized state, applies PD targets
+for one control step and says which contacts happened. Observation, reward, termination and
+clip sampling live in the task and are written once for every backend.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+@dataclass
+class SimState:
+    """Generalized state of N robots; the schema the reference clips also use.
+
+    Quaternions are wxyz; both velocities of the base are world-frame (the base angular
+    velocity in the body frame, what a gyro reads, is ``R.T @ base_ang_vel``).
+    """
+
+    base_pos: np.ndarray  # (N, 3)
+    base_quat: np.ndarray  # (N, 4)
+    joint_pos: np.ndarray  # (N, 12)
+    base_lin_vel: np.ndarray  # (N, 3)
+    base_ang_vel: np.ndarray  # (N, 3)
+    joint_vel: np.ndarray  # (N, 12)
+
+    def take(self, env_ids: np.ndarray) -> SimState:
+        return SimState(*(getattr(self, f)[env_ids] for f in self.__dataclass_fields__))
+
+    def is_finite(self) -> np.ndarray:
+        return np.all(
+            np.concatenate([getattr(self, f) for f in self.__dataclass_fields__], axis=1).__abs__()
+            < np.inf,
+            axis=1,
+        )
+
+
+@dataclass
+class StepContacts:
+    """What happened during one control step, per env."""
+
+    bad_contact: np.ndarray  # (N,) bool: a contact other than foot-ground at any substep
+    foot_contact: np.ndarray  # (N, 4) bool: foot-ground contact at the last substep
+    diverged: np.ndarray  # (N,) bool: NaN or runaway state; the env must be reset
+
+
+class PhysicsBackend(Protocol):
+    """What a simulator provides. Implementations import their engine lazily."""
+
+    num_envs: int
+
+    def set_state(self, env_ids: np.ndarray, state: SimState) -> None:
+        """Overwrite the state of the given envs (``state`` has len(env_ids) rows)."""
+
+    def get_state(self) -> SimState:
+        """The current state of all envs."""
+
+    def step(self, targets: np.ndarray) -> StepContacts:
+        """Hold PD targets (N, 12) for one control step (all substeps)."""
+
+    def close(self) -> None:
+        """Release engine resources."""
+
+
+@dataclass(frozen=True)
+class BackendParams:
+    """Simulation settings every backend honours."""
+
+    timestep: float
+    substeps: int
+    friction: float
+    kp: float
+    kd: float
+    contact_timeconst: float
+    num_threads: int
+    max_joint_speed: float = 1000.0  # rad/s; beyond this the state is treated as diverged

@@ -1,0 +1,127 @@
+"""MuJoCo backend: N robots stepped by ``mujoco.rollout`` on a C thread pool.
+
+The state of every env lives in one (N, nstate) array; a control step is one ``rollout`` call
+with the PD targets held for all substeps, so there is no per-env Python loop in the hot path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from quadmimic.envs.backends.base import BackendParams, SimState, StepContacts
+from quadmimic.envs.backends.mujoco_model import (
+    SENSOR_FLOOR_ALL,
+    SENSOR_FOOT,
+    SENSOR_SELF,
+    MujocoModelSpec,
+    build_model,
+    sensor_slices,
+)
+from quadmimic.envs.rotations import quat_to_matrix
+
+_QPOS = slice(1, 20)  # mjSTATE_FULLPHYSICS = [time, qpos(19), qvel(18)]
+_QVEL = slice(20, 38)
+
+
+class MujocoBackend:
+    """N A1 robots in MuJoCo; see :class:`quadmimic.envs.backends.base.PhysicsBackend`."""
+
+    name = "mujoco"
+
+    def __init__(self, num_envs: int, params: BackendParams):
+        import mujoco
+        from mujoco import rollout
+
+        self.num_envs = num_envs
+        self.params = params
+        self.model = build_model(
+            MujocoModelSpec(
+                params.timestep,
+                params.friction,
+                params.kp,
+                params.kd,
+                contact_timeconst=params.contact_timeconst,
+            )
+        )
+        self._mujoco = mujoco
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        nstate = mujoco.mj_stateSize(self.model, self._spec)
+        if nstate != 38:
+            raise RuntimeError(f"unexpected MuJoCo state size {nstate}")
+        nthread = max(1, min(params.num_threads, num_envs))
+        self._datas = [mujoco.MjData(self.model) for _ in range(nthread)]
+        # nthread=0 runs on the calling thread: no pool hand-off cost for a single worker.
+        self._pool = rollout.Rollout(nthread=nthread if nthread > 1 else 0)
+        self._models = [self.model] * num_envs
+        self._control = np.zeros((num_envs, params.substeps, self.model.nu))
+        self._state = np.zeros((num_envs, nstate))
+        self._state[:, _QPOS.start + 3] = 1.0
+        self._out_state = np.zeros((num_envs, params.substeps, nstate))
+        self._out_sensor = np.zeros((num_envs, params.substeps, self.model.nsensordata))
+        adr = sensor_slices(self.model)
+        self._floor_all = adr[SENSOR_FLOOR_ALL]
+        self._self = adr[SENSOR_SELF]
+        self._feet = [adr[name] for name in SENSOR_FOOT]
+
+    # -- state -------------------------------------------------------------------------------
+    def set_state(self, env_ids: np.ndarray, state: SimState) -> None:
+        env_ids = np.asarray(env_ids)
+        qpos = np.concatenate([state.base_pos, state.base_quat, state.joint_pos], axis=1)
+        rot = quat_to_matrix(state.base_quat)
+        # MuJoCo's free joint takes the angular velocity in the body frame.
+        ang_body = np.einsum("nji,nj->ni", rot, state.base_ang_vel)
+        qvel = np.concatenate([state.base_lin_vel, ang_body, state.joint_vel], axis=1)
+        self._state[env_ids, 0] = 0.0
+        self._state[env_ids, _QPOS] = qpos
+        self._state[env_ids, _QVEL] = qvel
+
+    def get_state(self) -> SimState:
+        qpos = self._state[:, _QPOS]
+        qvel = self._state[:, _QVEL]
+        rot = quat_to_matrix(qpos[:, 3:7])
+        return SimState(
+            base_pos=qpos[:, :3].copy(),
+            base_quat=qpos[:, 3:7].copy(),
+            joint_pos=qpos[:, 7:].copy(),
+            base_lin_vel=qvel[:, :3].copy(),
+            base_ang_vel=np.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
+            joint_vel=qvel[:, 6:].copy(),
+        )
+
+    # -- stepping ----------------------------------------------------------------------------
+    def step(self, targets: np.ndarray) -> StepContacts:
+        self._control[:] = targets[:, None, :]
+        # skip_checks: shapes are fixed at construction, and the checks cost more than the
+        # physics at small N.
+        self._pool.rollout(
+            self._models,
+            self._datas,
+            self._state,
+            self._control,
+            nstep=self.params.substeps,
+            state=self._out_state,
+            sensordata=self._out_sensor,
+            skip_checks=True,
+        )
+        final = self._out_state[:, -1]
+        sensors = self._out_sensor
+        floor_all = sensors[:, :, self._floor_all]
+        feet = sensors[:, :, self._feet]
+        bad = np.any((floor_all - feet.sum(axis=2) > 0.5) | (sensors[:, :, self._self] > 0.5), 1)
+        qvel = final[:, _QVEL]
+        diverged = ~np.all(np.isfinite(final), axis=1) | np.any(
+            np.abs(qvel) > self.params.max_joint_speed, axis=1
+        )
+        self._state[:] = final
+        if diverged.any():
+            # Leave a finite state behind; the env resets these rows before the next step.
+            self._state[diverged, 1:] = 0.0
+            self._state[diverged, _QPOS.start + 3] = 1.0
+        return StepContacts(
+            bad_contact=bad & ~diverged, foot_contact=feet[:, -1] > 0.5, diverged=diverged
+        )
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None

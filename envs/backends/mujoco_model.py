@@ -1,0 +1,146 @@
+"""Build the A1 MuJoCo model from the URDF with ``MjSpec``.
+
+Kept apart from stepping so model construction (free joint, ground, actuators, sensors) can be
+read and tested on its own.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadmimic.envs.robot import FOOT_LINKS, JOINT_NAMES, TRUNK_LINK, load_robot
+
+FLOOR = "floor"
+FOOT_GEOMS = tuple(name.replace("_toe", "_foot") for name in FOOT_LINKS)
+SENSOR_FLOOR_ALL = "contact_floor_robot"
+SENSOR_SELF = "contact_self"
+SENSOR_FOOT = tuple(f"contact_floor_{name}" for name in FOOT_GEOMS)
+
+INTEGRATORS = {"euler": 0, "rk4": 1, "implicit": 2, "implicitfast": 3}
+
+
+@dataclass(frozen=True)
+class MujocoModelSpec:
+    """What the model needs from the task configuration."""
+
+    timestep: float
+    friction: float
+    kp: float
+    kd: float
+    integrator: str = "implicitfast"
+    # Contact stiffness as MuJoCo's solref time constant; MuJoCo wants it >= 2 x timestep.
+    contact_timeconst: float = 0.005
+
+
+def build_model(params: MujocoModelSpec):
+    """Compile an ``MjModel`` of the A1 on a flat floor.
+
+    - free joint on the trunk; URDF joint ranges kept as hardware stops;
+    - position actuators with kp, kd (``biasprm = [0, -kp, -kd]``) and force limits equal to
+      the URDF effort limits;
+    - the floor has contact priority so its friction alone sets the foot-ground friction
+      (MuJoCo would otherwise take the max of the two geoms');
+    - contact sensors count floor contacts (all, and per foot) and robot self-contacts, so the
+      termination rule reads arrays rather than walking ``data.contact`` per env.
+    """
+    import mujoco
+
+    robot = load_robot()
+    spec = mujoco.MjSpec.from_file(str(robot.urdf_path))
+    spec.compiler.discardvisual = True
+    spec.option.timestep = params.timestep
+    spec.option.integrator = INTEGRATORS[params.integrator]
+    # NaN or runaway states must surface to the env (which resets and flags that env), not be
+    # silently reset to qpos0 inside mj_step.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+
+    trunk = spec.body(TRUNK_LINK)
+    trunk.add_freejoint(name="root")
+    for link, geom_name in zip(FOOT_LINKS, FOOT_GEOMS, strict=True):
+        body = spec.body(link)
+        spheres = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE]
+        if len(spheres) != 1:
+            raise ValueError(f"{robot.urdf_path}: expected one sphere collision on {link}")
+        spheres[0].name = geom_name
+
+    spec.worldbody.add_geom(
+        name=FLOOR,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[0.0, 0.0, 0.05],
+        friction=[params.friction, 0.005, 0.0001],
+        priority=1,
+        solref=[params.contact_timeconst, 1.0],
+    )
+    for name, effort in zip(JOINT_NAMES, robot.effort_limit, strict=True):
+        act = spec.add_actuator(name=name, target=name)
+        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.gainprm[0] = params.kp
+        act.biasprm[:3] = [0.0, -params.kp, -params.kd]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        act.forcerange = [-effort, effort]
+
+    contact = mujoco.mjtSensor.mjSENS_CONTACT
+    found_only = [1, 0, 1]  # data="found", no reduction, num=1: we need only the count.
+    spec.add_sensor(
+        name=SENSOR_FLOOR_ALL,
+        type=contact,
+        objtype=mujoco.mjtObj.mjOBJ_GEOM,
+        objname=FLOOR,
+        reftype=mujoco.mjtObj.mjOBJ_XBODY,
+        refname=TRUNK_LINK,
+        intprm=found_only,
+    )
+    spec.add_sensor(
+        name=SENSOR_SELF,
+        type=contact,
+        objtype=mujoco.mjtObj.mjOBJ_XBODY,
+        objname=TRUNK_LINK,
+        reftype=mujoco.mjtObj.mjOBJ_XBODY,
+        refname=TRUNK_LINK,
+        intprm=found_only,
+    )
+    for sensor, geom in zip(SENSOR_FOOT, FOOT_GEOMS, strict=True):
+        spec.add_sensor(
+            name=sensor,
+            type=contact,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=FLOOR,
+            reftype=mujoco.mjtObj.mjOBJ_GEOM,
+            refname=geom,
+            intprm=found_only,
+        )
+    model = spec.compile()
+    _check_compiled(model)
+    return model
+
+
+def _check_compiled(model) -> None:
+    import mujoco
+
+    names = [
+        mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, model.actuator_trnid[i, 0])
+        for i in range(model.nu)
+    ]
+    if tuple(names) != JOINT_NAMES:
+        raise ValueError(f"actuator order {names} differs from {JOINT_NAMES}")
+    # qpos layout the backend relies on: 7 free-joint coordinates, then the 12 joints in order.
+    addresses = [model.jnt_qposadr[model.joint(name).id] for name in JOINT_NAMES]
+    if addresses != list(range(7, 19)) or model.nq != 19 or model.nv != 18:
+        raise ValueError("unexpected qpos layout of the compiled A1 model")
+
+
+def sensor_slices(model) -> dict[str, int]:
+    """Sensor name -> address in ``sensordata`` (every sensor here is one number)."""
+    return {model.sensor(i).name: int(model.sensor_adr[i]) for i in range(model.nsensor)}
+
+
+def nominal_qpos(height: float, joint_pos: np.ndarray) -> np.ndarray:
+    qpos = np.zeros(19)
+    qpos[2] = height
+    qpos[3] = 1.0
+    qpos[7:] = joint_pos
+    return qpos

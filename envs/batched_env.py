@@ -1,0 +1,201 @@
+"""N imitation envs stepped at once: the task of :mod:`quadmimic.envs.task` on a backend.
+
+``step`` does not reset finished envs (the Gymnasium and SB3 views decide that); an env whose
+simulation diverged is the exception: it is reset on the spot, flagged ``diverged`` and
+reported as truncated, so one NaN never stops a run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadmimic.envs.backends import BackendParams, create_backend
+from quadmimic.envs.config import TaskConfig
+from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.robot import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
+from quadmimic.envs.sampling import ClipSampler, UniformSampler
+from quadmimic.envs.task import (
+    ObservationLayout,
+    observation,
+    query_window,
+    reward_terms,
+    robot_features,
+)
+
+
+@dataclass
+class StepResult:
+    obs: np.ndarray  # (N, obs_size) float32
+    reward: np.ndarray  # (N,)
+    terminated: np.ndarray  # (N,) bool: forbidden contact (an MDP end)
+    truncated: np.ndarray  # (N,) bool: time limit, end of clip, or diverged simulation
+    reward_terms: dict[str, np.ndarray]
+    info: dict[str, np.ndarray]
+
+
+class BatchedImitationEnv:
+    """The motion-imitation task for ``num_envs`` A1 robots on one backend."""
+
+    render_mode = None  # nothing renders in-process; Rerun recordings are written offline (F4)
+
+    def __init__(
+        self,
+        config: TaskConfig,
+        motions: MotionLibrary,
+        num_envs: int = 1,
+        backend: str = "mujoco",
+        sampler: ClipSampler | None = None,
+        seed: int | None = None,
+    ):
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.config = config
+        self.motions = motions
+        self.num_envs = num_envs
+        self.layout = ObservationLayout(config.reference_offsets)
+        self.sampler = sampler or UniformSampler(len(motions))
+        self.rng = np.random.default_rng(seed)
+        sim = config.sim
+        self.backend_name = backend
+        self.backend = create_backend(
+            backend,
+            num_envs,
+            BackendParams(
+                sim.timestep,
+                sim.substeps,
+                sim.friction,
+                sim.kp,
+                sim.kd,
+                sim.contact_timeconst,
+                sim.num_threads,
+            ),
+        )
+        self.control_dt = sim.control_dt
+        if config.action_mode == "nominal":
+            self.action_low = JOINT_LOWER - NOMINAL_POSE
+            self.action_high = JOINT_UPPER - NOMINAL_POSE
+        else:
+            width = JOINT_UPPER - JOINT_LOWER
+            self.action_low, self.action_high = -width, width
+        self.clip_ids = np.zeros(num_envs, dtype=np.int64)
+        self.start_times = np.zeros(num_envs)
+        self.steps = np.zeros(num_envs, dtype=np.int64)
+        self.action_history = np.zeros((num_envs, config.action_filter_window, 12))
+        self._obs = np.zeros((num_envs, self.layout.size), dtype=np.float32)
+
+    @property
+    def observation_size(self) -> int:
+        return self.layout.size
+
+    @property
+    def times(self) -> np.ndarray:
+        """Clip time of each env's reference now."""
+        return self.start_times + self.steps * self.control_dt
+
+    # -- reset ---------------------------------------------------------------------------
+    def reset(
+        self,
+        env_ids: np.ndarray | None = None,
+        clip_ids: np.ndarray | None = None,
+        start_times: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Start new episodes in ``env_ids`` (all by default); returns all observations.
+
+        Clips come from the sampler unless given; start times are uniform over the clip
+        (reference state initialisation) when the config asks for it, else 0.
+        """
+        env_ids = np.arange(self.num_envs) if env_ids is None else np.asarray(env_ids)
+        if len(env_ids) == 0:
+            return self._obs.copy()
+        n = len(env_ids)
+        if clip_ids is None:
+            clip_ids = self.sampler.sample(n, self.rng)
+        clip_ids = np.broadcast_to(np.asarray(clip_ids, dtype=np.int64), (n,)).copy()
+        if np.any((clip_ids < 0) | (clip_ids >= len(self.motions))):
+            raise IndexError(f"clip ids out of range [0, {len(self.motions)}): {clip_ids}")
+        if start_times is None:
+            if self.config.reference_state_init:
+                # Leave at least one control step of reference after the start.
+                span = np.maximum(self.motions.duration[clip_ids] - self.control_dt, 0.0)
+                start_times = self.rng.uniform(0.0, 1.0, n) * span
+            else:
+                start_times = np.zeros(n)
+        start_times = np.broadcast_to(np.asarray(start_times, dtype=float), (n,)).copy()
+        self.clip_ids[env_ids] = clip_ids
+        self.start_times[env_ids] = start_times
+        self.steps[env_ids] = 0
+        self.action_history[env_ids] = 0.0
+        ref = self.motions.query(clip_ids, start_times)
+        self.backend.set_state(env_ids, ref.sim_state())
+        self._refresh_observation(env_ids)
+        return self._obs.copy()
+
+    # -- step ----------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> StepResult:
+        actions = np.asarray(actions, dtype=np.float64)
+        if actions.shape != (self.num_envs, 12):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 12), got {actions.shape}")
+        if not np.all(np.isfinite(actions)):
+            bad = np.flatnonzero(~np.all(np.isfinite(actions), axis=1))
+            raise ValueError(f"non-finite actions for envs {bad.tolist()}: the policy diverged")
+        actions = np.clip(actions, self.action_low, self.action_high)
+
+        # Moving average of the last `window` actions, then offset and clip to joint bounds.
+        self.action_history = np.roll(self.action_history, 1, axis=1)
+        self.action_history[:, 0] = actions
+        smoothed = self.action_history.mean(axis=1)
+        if self.config.action_mode == "nominal":
+            base = NOMINAL_POSE
+        else:
+            # The pose the reference asks for at the end of this control step.
+            base = self.motions.query(self.clip_ids, self.times + self.control_dt).joint_pos
+        targets = np.clip(base + smoothed, JOINT_LOWER, JOINT_UPPER)
+
+        contacts = self.backend.step(targets)
+        self.steps += 1
+        times = self.times
+
+        state = self.backend.get_state()
+        features = robot_features(self.motions.robot, state)
+        ref, window = query_window(
+            self.motions, self.clip_ids, times, self.layout.reference_offsets
+        )
+        terms = reward_terms(self.config.reward, features, ref)
+        reward = sum(terms.values())
+
+        terminated = contacts.bad_contact & self.config.early_termination
+        clip_over = times >= self.motions.duration[self.clip_ids] - 1e-9
+        truncated = ~terminated & ((self.steps >= self.config.max_episode_steps) | clip_over)
+        diverged = contacts.diverged
+        obs = observation(state, features, window)
+        self._obs[:] = obs
+        if diverged.any():
+            ids = np.flatnonzero(diverged)
+            for terms_array in terms.values():
+                terms_array[ids] = 0.0
+            reward = np.where(diverged, 0.0, reward)
+            terminated = terminated & ~diverged
+            truncated = truncated | diverged
+            self.reset(ids, clip_ids=self.clip_ids[ids])
+            obs = self._obs.copy()
+        info = {
+            "clip_id": self.clip_ids.copy(),
+            "time": times,
+            "foot_contact": contacts.foot_contact,
+            "bad_contact": contacts.bad_contact,
+            "diverged": diverged,
+        }
+        return StepResult(obs, reward, terminated, truncated, terms, info)
+
+    def _refresh_observation(self, env_ids: np.ndarray) -> None:
+        state = self.backend.get_state().take(env_ids)
+        features = robot_features(self.motions.robot, state)
+        _, window = query_window(
+            self.motions, self.clip_ids[env_ids], self.times[env_ids], self.layout.reference_offsets
+        )
+        self._obs[env_ids] = observation(state, features, window)
+
+    def close(self) -> None:
+        self.backend.close()

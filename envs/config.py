@@ -1,0 +1,278 @@
+"""Frozen, validated configuration of the imitation task, with dotted-key overrides.
+
+Every number of the paper's Sec. III-B lives here with its default; nothing is a string that
+gets evaluated. ``override(cfg, {"reward.com_weight": 0.5, "sim.friction": 0.3})`` returns a
+new config; an unknown key or an invalid value raises :class:`ConfigError` naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal, get_args, get_origin
+
+PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
+
+
+class ConfigError(ValueError):
+    """A configuration key or value is wrong."""
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ConfigError(message)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """r = w1 exp(-k1 |x̄-x|²) + w2 exp(-k2 |R̄-R|²_F) + w3 exp(-k3 |ē-e|²) (paper Eq. 1)."""
+
+    com_weight: float = 0.7
+    orientation_weight: float = 0.5
+    feet_weight: float = 0.15
+    com_sensitivity: float = 12.5
+    orientation_sensitivity: float = 20.0
+    feet_sensitivity: float = 40.0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            _require(
+                math.isfinite(value) and value >= 0.0, f"reward.{f.name} must be >= 0, got {value}"
+            )
+
+    @property
+    def maximum(self) -> float:
+        return self.com_weight + self.orientation_weight + self.feet_weight
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Physics settings shared by every backend.
+
+    timestep 0.002 s (10 substeps per 50 Hz control step) with a 0.005 s contact time
+    constant: replaying the trot reference for 2 s, the CoM stays within 2 mm of a 0.0005 s
+    simulation and feet sink at most 2.5 mm (0.02 s, MuJoCo's default, sinks 9 mm and drifts
+    9 mm); 0.001 s (the paper's 1 kHz) is 3x closer at twice the cost. tests/envs/
+    test_timestep.py checks this, a 10 s stand and a drop.
+    """
+
+    timestep: float = 0.002
+    control_dt: float = 0.02
+    friction: float = 0.8
+    kp: float = 50.0
+    kd: float = 2.0
+    contact_timeconst: float = 0.005
+    num_threads: int = 2
+
+    def __post_init__(self) -> None:
+        _require(
+            0.0 < self.timestep <= 0.01, f"sim.timestep must be in (0, 0.01], got {self.timestep}"
+        )
+        ratio = self.control_dt / self.timestep
+        _require(
+            self.control_dt > 0 and abs(ratio - round(ratio)) < 1e-6,
+            f"sim.control_dt ({self.control_dt}) must be a multiple of "
+            f"sim.timestep ({self.timestep})",
+        )
+        _require(
+            0.0 < self.friction <= 10.0, f"sim.friction must be in (0, 10], got {self.friction}"
+        )
+        _require(
+            self.kp > 0 and self.kd >= 0,
+            f"sim.kp must be > 0 and sim.kd >= 0, got {self.kp}, {self.kd}",
+        )
+        _require(
+            self.contact_timeconst >= 2.0 * self.timestep - 1e-12,
+            f"sim.contact_timeconst ({self.contact_timeconst}) must be >= 2 x sim.timestep "
+            f"({self.timestep}) for a stable contact; raise it together with the timestep",
+        )
+        _require(self.num_threads >= 1, f"sim.num_threads must be >= 1, got {self.num_threads}")
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_dt / self.timestep)
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """The motion-imitation task (paper Sec. III-B)."""
+
+    reference_offsets: tuple[float, ...] = PAPER_REFERENCE_OFFSETS
+    action_mode: Literal["nominal", "reference"] = "nominal"
+    action_filter_window: int = 2
+    episode_length_s: float = 10.0
+    reference_state_init: bool = True
+    early_termination: bool = True
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+
+    def __post_init__(self) -> None:
+        offsets = self.reference_offsets
+        _require(len(offsets) >= 1, "reference_offsets must name at least one offset")
+        _require(
+            all(math.isfinite(o) for o in offsets), f"reference_offsets must be finite: {offsets}"
+        )
+        _require(
+            list(offsets) == sorted(set(offsets)),
+            f"reference_offsets must be increasing: {offsets}",
+        )
+        _require(
+            self.action_mode in ("nominal", "reference"),
+            f"action_mode must be 'nominal' or 'reference', got {self.action_mode!r}",
+        )
+        _require(
+            self.action_filter_window >= 1,
+            f"action_filter_window must be >= 1, got {self.action_filter_window}",
+        )
+        _require(
+            self.episode_length_s > 0, f"episode_length_s must be > 0, got {self.episode_length_s}"
+        )
+
+    @property
+    def max_episode_steps(self) -> int:
+        return round(self.episode_length_s / self.sim.control_dt)
+
+
+def to_dict(config: Any) -> dict[str, Any]:
+    """Nested plain dict (JSON-ready) of a config dataclass."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        out[f.name] = (
+            to_dict(value)
+            if dataclasses.is_dataclass(value)
+            else (list(value) if isinstance(value, tuple) else value)
+        )
+    return out
+
+
+def from_dict(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:
+    """Build ``cls`` from a nested dict, rejecting unknown keys."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in data.items():
+        if key not in names:
+            raise ConfigError(_unknown(prefix + key, [prefix + n for n in names]))
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            _require(isinstance(value, Mapping), f"{prefix}{key} must be a mapping")
+            kwargs[key] = from_dict(hint, value, f"{prefix}{key}.")
+        else:
+            kwargs[key] = _coerce(prefix + key, hint, value)
+    return cls(**kwargs)
+
+
+def override(config: Any, overrides: Mapping[str, Any]) -> Any:
+    """A copy of ``config`` with dotted keys replaced; values may be strings from a CLI."""
+    for dotted, value in overrides.items():
+        config = _set(config, dotted.split("."), value, "")
+    return config
+
+
+def parse_overrides(items: list[str]) -> dict[str, str]:
+    """``["reward.com_weight=0.5", ...]`` -> dict (values stay strings until coerced)."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        _require(bool(sep) and bool(key), f"override {item!r} is not of the form key=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def keys(config: Any, prefix: str = "") -> list[str]:
+    out = []
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out += keys(value, f"{prefix}{f.name}.")
+        else:
+            out.append(prefix + f.name)
+    return out
+
+
+def _set(config: Any, path: list[str], value: Any, prefix: str) -> Any:
+    names = {f.name for f in dataclasses.fields(config)}
+    head = path[0]
+    if head not in names:
+        raise ConfigError(_unknown(prefix + ".".join(path), keys(config, prefix)))
+    current = getattr(config, head)
+    if len(path) > 1:
+        if not dataclasses.is_dataclass(current):
+            raise ConfigError(
+                f"{prefix}{head} is a value, not a section: cannot set {'.'.join(path)}"
+            )
+        new = _set(current, path[1:], value, f"{prefix}{head}.")
+    elif dataclasses.is_dataclass(current):
+        raise ConfigError(
+            f"{prefix}{head} is a section; set one of its keys, e.g. "
+            f"{keys(current, prefix + head + '.')[0]}"
+        )
+    else:
+        new = _coerce(prefix + head, typing.get_type_hints(type(config))[head], value)
+    try:
+        return dataclasses.replace(config, **{head: new})
+    except ConfigError:
+        raise
+    except TypeError as exc:
+        raise ConfigError(f"{prefix}{head}: {exc}") from exc
+
+
+def _unknown(key: str, valid: list[str]) -> str:
+    close = difflib.get_close_matches(key, valid, n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    return f"unknown config key {key!r}{hint} (valid keys: {', '.join(sorted(valid))})"
+
+
+def _coerce(key: str, hint: Any, value: Any) -> Any:
+    """Convert ``value`` (possibly a CLI string) to the annotated type, or raise."""
+    origin = get_origin(hint)
+    try:
+        if origin is Literal:
+            choices = get_args(hint)
+            _require(value in choices, f"{key} must be one of {choices}, got {value!r}")
+            return value
+        if origin is tuple:
+            items = value
+            if isinstance(value, str):
+                text = value.strip().strip("()[]")
+                items = [v for v in text.split(",") if v.strip()] if text else []
+            (item_type, *_rest) = get_args(hint)
+            return tuple(_coerce(key, item_type, v) for v in items)
+        if origin in (typing.Union, types.UnionType):
+            options = [a for a in get_args(hint) if a is not type(None)]
+            if value is None or (isinstance(value, str) and value.lower() == "none"):
+                _require(type(None) in get_args(hint), f"{key} may not be None")
+                return None
+            return _coerce(key, options[0], value)
+        if hint is bool:
+            if isinstance(value, str):
+                lowered = value.lower()
+                _require(
+                    lowered in ("true", "false", "1", "0", "yes", "no"),
+                    f"{key} must be a boolean, got {value!r}",
+                )
+                return lowered in ("true", "1", "yes")
+            _require(isinstance(value, bool), f"{key} must be a boolean, got {value!r}")
+            return value
+        if hint is int:
+            _require(not isinstance(value, bool), f"{key} must be an integer, got {value!r}")
+            as_float = float(value)
+            _require(as_float.is_integer(), f"{key} must be an integer, got {value!r}")
+            return int(as_float)
+        if hint is float:
+            _require(not isinstance(value, bool), f"{key} must be a number, got {value!r}")
+            return float(value)
+        if hint is str:
+            return str(value)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError(f"{key}: cannot read {value!r} as {hint}") from exc
+    raise ConfigError(f"{key}: unsupported config type {hint}")

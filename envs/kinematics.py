@@ -1,0 +1,106 @@
+"""Batched forward kinematics of the A1 in numpy, from the URDF parameters.
+
+One implementation serves the reference clips (derived CoM / feet per frame) and every
+simulator backend (observations and rewards are computed from the generalized state), so the
+task sees the same quantities whichever engine produced the state.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadmimic.envs.robot import RobotDescription
+from quadmimic.envs.rotations import cross, quat_to_matrix
+
+
+@dataclass(frozen=True, eq=False)
+class Kinematics:
+    """FK results for a batch of N states."""
+
+    base_rot: np.ndarray  # (N, 3, 3)
+    com: np.ndarray  # (N, 3) whole-robot centre of mass, world frame
+    feet: np.ndarray  # (N, 4, 3) foot sphere centres, world frame
+    joint_pos_world: np.ndarray  # (N, 4, 3, 3) joint origins
+    joint_axis_world: np.ndarray  # (N, 4, 3, 3)
+    link_com_world: np.ndarray  # (N, 4, 3, 3)
+
+
+def _skew(axis: np.ndarray) -> np.ndarray:
+    x, y, z = np.moveaxis(axis, -1, 0)
+    zero = np.zeros_like(x)
+    return np.stack(
+        [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)],
+        axis=-2,
+    )
+
+
+@functools.lru_cache(maxsize=8)
+def _axis_tables(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
+    skew = _skew(robot.joint_axis)
+    return skew, skew @ skew
+
+
+def _rotations(skew: np.ndarray, skew_sq: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues with precomputed K and K²: (4, 3, 3) each, angle (N, 4) -> (N, 4, 3, 3)."""
+    s = np.sin(angle)[..., None, None]
+    c = np.cos(angle)[..., None, None]
+    return np.eye(3) + s * skew + (1.0 - c) * skew_sq
+
+
+def forward_kinematics(
+    robot: RobotDescription, base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray
+) -> Kinematics:
+    """FK of N states: base position (N, 3), quaternion wxyz (N, 4), joint angles (N, 12)."""
+    n = base_pos.shape[0]
+    base_rot = quat_to_matrix(base_quat)
+    q = joint_pos.reshape(n, 4, 3)
+    parent_rot = np.broadcast_to(base_rot[:, None], (n, 4, 3, 3))
+    parent_pos = np.broadcast_to(base_pos[:, None], (n, 4, 3))
+    joint_world = np.empty((n, 4, 3, 3))
+    axis_world = np.empty((n, 4, 3, 3))
+    com_world = np.empty((n, 4, 3, 3))
+    skew, skew_sq = _axis_tables(robot)
+    for level in range(3):
+        pos = parent_pos + np.einsum("nlij,lj->nli", parent_rot, robot.joint_origin[:, level])
+        frame = parent_rot @ robot.joint_frame[None, :, level]
+        rot = frame @ _rotations(skew[:, level], skew_sq[:, level], q[:, :, level])
+        joint_world[:, :, level] = pos
+        axis_world[:, :, level] = np.einsum("nlij,lj->nli", frame, robot.joint_axis[:, level])
+        com_world[:, :, level] = pos + np.einsum("nlij,lj->nli", rot, robot.link_com[:, level])
+        parent_rot, parent_pos = rot, pos
+    feet = parent_pos + np.einsum("nlij,lj->nli", parent_rot, robot.foot_offset)
+    trunk_com = base_pos + base_rot @ robot.trunk_com
+    com = (
+        robot.trunk_mass * trunk_com + np.einsum("lk,nlki->ni", robot.link_mass, com_world)
+    ) / robot.total_mass
+    return Kinematics(base_rot, com, feet, joint_world, axis_world, com_world)
+
+
+def com_velocity(
+    robot: RobotDescription,
+    kin: Kinematics,
+    base_pos: np.ndarray,
+    base_lin_vel: np.ndarray,
+    base_ang_vel: np.ndarray,
+    joint_vel: np.ndarray,
+) -> np.ndarray:
+    """World-frame CoM velocity from the base twist (world frame) and joint velocities.
+
+    Each joint k of a leg moves the mass below it: its contribution is
+    qd_k * a_k x (sum_{i>=k} m_i c_i - (sum_{i>=k} m_i) o_k), summed and divided by the mass.
+    """
+    n = base_pos.shape[0]
+    masses = robot.link_mass[None, :, :, None]
+    weighted = masses * kin.link_com_world
+    below_moment = np.flip(np.cumsum(np.flip(weighted, 2), 2), 2)
+    below_mass = np.flip(np.cumsum(np.flip(masses, 2), 2), 2)
+    lever = below_moment - below_mass * kin.joint_pos_world
+    joint_term = cross(kin.joint_axis_world, lever) * joint_vel.reshape(n, 4, 3, 1)
+    return (
+        base_lin_vel
+        + cross(base_ang_vel, kin.com - base_pos)
+        + joint_term.sum(axis=(1, 2)) / robot.total_mass
+    )

@@ -1,0 +1,144 @@
+"""The imitation task of the paper (Sec. III-B), vectorised over N envs.
+
+Observation (paper: 42 + 24 x 8 = 234), in this order:
+
+=========  =====  ===================================================================
+slice      size   content
+=========  =====  ===================================================================
+com        3      robot CoM, origin (world) frame
+base_rot   9      base rotation matrix, row-major
+joint_pos  12     joint angles (FR, FL, RR, RL x hip, thigh, calf)
+com_vel    3      CoM linear velocity, world frame
+gyro       3      base angular velocity in the base frame (what the IMU gyro reads)
+joint_vel  12     joint velocities
+ref[k]     24     for each reference offset k: joint angles 12, rotation matrix 9, CoM 3
+=========  =====  ===================================================================
+
+Reward terms (each reported under ``reward/<term>``):
+``com = w1 exp(-k1 |x̄-x|²)``, ``orientation = w2 exp(-k2 |R̄-R|²_F)``,
+``feet = w3 exp(-k3 Σ_feet |ē-e|²)``. Their sum is at most w1 + w2 + w3 = 1.35.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadmimic.envs.backends.base import SimState
+from quadmimic.envs.config import RewardConfig
+from quadmimic.envs.kinematics import Kinematics, com_velocity, forward_kinematics
+from quadmimic.envs.motion.library import MotionLibrary, MotionState
+from quadmimic.envs.robot import RobotDescription
+
+ROBOT_FIELDS = (
+    ("com", 3),
+    ("base_rot", 9),
+    ("joint_pos", 12),
+    ("com_vel", 3),
+    ("gyro", 3),
+    ("joint_vel", 12),
+)
+REFERENCE_FIELDS = (("joint_pos", 12), ("base_rot", 9), ("com", 3))
+REWARD_TERMS = ("com", "orientation", "feet")
+
+
+@dataclass(frozen=True)
+class ObservationLayout:
+    """Named slices of the observation vector for a given set of reference offsets."""
+
+    reference_offsets: tuple[float, ...]
+
+    @property
+    def robot_size(self) -> int:
+        return sum(size for _, size in ROBOT_FIELDS)
+
+    @property
+    def reference_size(self) -> int:
+        return sum(size for _, size in REFERENCE_FIELDS)
+
+    @property
+    def size(self) -> int:
+        return self.robot_size + self.reference_size * len(self.reference_offsets)
+
+    def slices(self) -> dict[str, slice]:
+        """``{"com": slice(0, 3), ..., "ref[0].joint_pos": slice(42, 54), ...}``."""
+        out, start = {}, 0
+        for name, size in ROBOT_FIELDS:
+            out[name] = slice(start, start + size)
+            start += size
+        for k in range(len(self.reference_offsets)):
+            for name, size in REFERENCE_FIELDS:
+                out[f"ref[{k}].{name}"] = slice(start, start + size)
+                start += size
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class RobotFeatures:
+    """Task-space quantities of the simulated robots, computed from the generalized state."""
+
+    kin: Kinematics
+    com_vel: np.ndarray
+    gyro: np.ndarray
+
+
+def robot_features(robot: RobotDescription, state: SimState) -> RobotFeatures:
+    kin = forward_kinematics(robot, state.base_pos, state.base_quat, state.joint_pos)
+    com_vel = com_velocity(
+        robot, kin, state.base_pos, state.base_lin_vel, state.base_ang_vel, state.joint_vel
+    )
+    gyro = np.einsum("nji,nj->ni", kin.base_rot, state.base_ang_vel)
+    return RobotFeatures(kin, com_vel, gyro)
+
+
+def query_window(
+    motions: MotionLibrary, clip_ids: np.ndarray, times: np.ndarray, offsets: tuple[float, ...]
+) -> tuple[MotionState, MotionState]:
+    """Reference now and at ``times + offsets`` with one library query.
+
+    Returns (current (N,), window (N * len(offsets),) ordered env-major).
+    """
+    n, k = len(clip_ids), len(offsets)
+    query_times = np.concatenate([times[:, None], times[:, None] + np.asarray(offsets)], axis=1)
+    ref = motions.query(np.repeat(clip_ids, k + 1), query_times.ravel())
+    rows = np.arange(n * (k + 1)).reshape(n, k + 1)
+    current, window = rows[:, 0], rows[:, 1:].ravel()
+    pick = lambda idx: MotionState(*(getattr(ref, f)[idx] for f in ref.__dataclass_fields__))  # noqa: E731
+    return pick(current), pick(window)
+
+
+def observation(state: SimState, features: RobotFeatures, window: MotionState) -> np.ndarray:
+    """(N, layout.size) float32 observation; ``window`` as returned by :func:`query_window`."""
+    n = state.base_pos.shape[0]
+    reference = np.concatenate(
+        [window.joint_pos, window.base_rot.reshape(-1, 9), window.com], axis=1
+    ).reshape(n, -1)
+    robot_part = np.concatenate(
+        [
+            features.kin.com,
+            features.kin.base_rot.reshape(n, 9),
+            state.joint_pos,
+            features.com_vel,
+            features.gyro,
+            state.joint_vel,
+        ],
+        axis=1,
+    )
+    return np.concatenate([robot_part, reference], axis=1).astype(np.float32)
+
+
+def reward_terms(
+    config: RewardConfig, features: RobotFeatures, ref: MotionState
+) -> dict[str, np.ndarray]:
+    """Weighted reward terms (N,) each; their sum is the reward."""
+    kin = features.kin
+    com_err = np.sum((ref.com - kin.com) ** 2, axis=1)
+    rot_err = np.sum((ref.base_rot - kin.base_rot) ** 2, axis=(1, 2))
+    feet_err = np.sum((ref.feet - kin.feet) ** 2, axis=(1, 2))
+    return {
+        "com": config.com_weight * np.exp(-config.com_sensitivity * com_err),
+        "orientation": config.orientation_weight
+        * np.exp(-config.orientation_sensitivity * rot_err),
+        "feet": config.feet_weight * np.exp(-config.feet_sensitivity * feet_err),
+    }

@@ -1,0 +1,1 @@
+"""Experiment registry and runner (``bench run``): arrives with F5."""

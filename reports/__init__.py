@@ -1,0 +1,1 @@
+"""Report generation (``bench report``): arrives with F5."""

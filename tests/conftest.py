@@ -1,0 +1,41 @@
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadmimic.envs.backends import available_backends
+from quadmimic.envs.motion.builtin import stand_clip, trot_clip
+from quadmimic.envs.motion.library import MotionLibrary
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+BACKENDS = [name for name, ok in available_backends().items() if ok]
+
+
+@pytest.fixture(autouse=True)
+def _isolated_home(tmp_path_factory, monkeypatch):
+    """Tests never touch the user's ~/.quadmimic."""
+    monkeypatch.setenv("QUADMIMIC_HOME", str(tmp_path_factory.mktemp("quadmimic_home")))
+
+
+@pytest.fixture(scope="session")
+def motions() -> MotionLibrary:
+    """Clip 0: standing still; clip 1: a 0.5 m/s trot. Both 10 s at 60 Hz."""
+    return MotionLibrary([stand_clip(), trot_clip()])
+
+
+@pytest.fixture(scope="session")
+def shared_motions() -> Path:
+    path = SHARED / "motions"
+    if not path.is_dir():
+        pytest.skip(f"shared motion data not found at {path}")
+    return path
+
+
+def rng(seed: int = 0) -> np.random.Generator:
+    return np.random.default_rng(seed)
+
+
+os.environ.setdefault("MUJOCO_GL", "egl")

@@ -1,0 +1,202 @@
+"""Contract of the batched env, its Gymnasium view and its SB3 VecEnv, over every backend."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from quadmimic.envs import ENVIRONMENTS, make
+from quadmimic.envs.backends import BackendUnavailableError
+from quadmimic.envs.gym_env import ImitationGymEnv
+from quadmimic.envs.robot import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
+from quadmimic.envs.task import REWARD_TERMS
+from quadmimic.envs.vec_env import ImitationVecEnv
+from tests.conftest import BACKENDS
+
+pytestmark = pytest.mark.parametrize("backend", BACKENDS)
+
+
+def _rollout(env, steps, seed=1):
+    rng = np.random.default_rng(seed)
+    out = [env.reset()]
+    for _ in range(steps):
+        result = env.step(rng.normal(0.0, 0.2, (env.num_envs, 12)))
+        out.append(result.obs)
+        done = result.terminated | result.truncated
+        if done.any():
+            out.append(env.reset(np.flatnonzero(done)))
+    return np.stack(out)
+
+
+@pytest.mark.parametrize("name", list(ENVIRONMENTS))
+def test_shapes_dtypes_and_bounds(backend, name, motions):
+    env = make(name, motions, num_envs=3, backend=backend, seed=0)
+    obs = env.reset()
+    assert obs.shape == (3, env.observation_size) and obs.dtype == np.float32
+    for _ in range(20):
+        result = env.step(np.random.default_rng(0).normal(0.0, 0.3, (3, 12)))
+        assert result.obs.shape == (3, env.observation_size) and np.all(np.isfinite(result.obs))
+        assert result.reward.shape == (3,) and result.terminated.dtype == bool
+        assert set(result.reward_terms) == set(REWARD_TERMS)
+        assert np.all(result.reward >= 0.0) and np.all(result.reward <= 1.35 + 1e-9)
+        np.testing.assert_allclose(sum(result.reward_terms.values()), result.reward)
+        assert result.info["foot_contact"].shape == (3, 4)
+        done = result.terminated | result.truncated
+        if done.any():
+            env.reset(np.flatnonzero(done))
+    env.close()
+
+
+def test_same_seed_same_rollout(backend, motions):
+    a = _rollout(make("a1_imitation", motions, 4, backend=backend, seed=7), 60)
+    b = _rollout(make("a1_imitation", motions, 4, backend=backend, seed=7), 60)
+    c = _rollout(make("a1_imitation", motions, 4, backend=backend, seed=8), 60)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a[0], c[0])
+
+
+def test_time_limit_is_truncation_not_termination(backend, motions):
+    env = make(
+        "a1_imitation", motions, 1, backend=backend, seed=0, overrides={"episode_length_s": 1.0}
+    )
+    env.reset(clip_ids=[0], start_times=[0.0])
+    for step in range(1, 51):
+        result = env.step(np.zeros((1, 12)))
+        assert not result.terminated[0]
+        assert result.truncated[0] == (step == 50)
+    env.close()
+
+
+def test_end_of_clip_truncates(backend, motions):
+    env = make("a1_imitation", motions, 1, backend=backend, seed=0)
+    env.reset(clip_ids=[0], start_times=[9.5])
+    steps = 0
+    while True:
+        steps += 1
+        result = env.step(np.zeros((1, 12)))
+        if result.truncated[0] or result.terminated[0]:
+            break
+    assert result.truncated[0] and steps == 25
+    env.close()
+
+
+def test_reference_state_init_vs_evaluation_start(backend, motions):
+    train = make("a1_imitation", motions, 64, backend=backend, seed=0)
+    train.reset()
+    assert np.unique(train.start_times).size == 64 and train.start_times.max() > 1.0
+    evaluation = make(
+        "a1_imitation",
+        motions,
+        8,
+        backend=backend,
+        seed=0,
+        overrides={"reference_state_init": False},
+    )
+    evaluation.reset()
+    assert np.all(evaluation.start_times == 0.0)
+    train.close()
+    evaluation.close()
+
+
+def test_action_pipeline_moving_average_and_bounds(backend, motions):
+    env = make("a1_imitation", motions, 2, backend=backend, seed=0)
+    sent = []
+    inner_step = env.backend.step
+    env.backend.step = lambda targets: sent.append(targets.copy()) or inner_step(targets)
+    env.reset(clip_ids=[0, 0], start_times=[0.0, 0.0])
+    a1 = np.full((2, 12), 0.2)
+    a2 = np.full((2, 12), -0.1)
+    env.step(a1)
+    env.step(a2)
+    env.step(np.full((2, 12), 50.0))
+
+    def expect(offset):
+        return np.tile(np.clip(NOMINAL_POSE + offset, JOINT_LOWER, JOINT_UPPER), (2, 1))
+
+    np.testing.assert_allclose(sent[0], expect(0.1))  # mean of (0.2, no previous action = 0)
+    np.testing.assert_allclose(sent[1], expect(0.05))  # mean of (0.2, -0.1)
+    assert np.all(sent[2] <= JOINT_UPPER) and np.all(sent[2] >= JOINT_LOWER)
+    with pytest.raises(ValueError, match="non-finite actions for envs \\[1\\]"):
+        env.step(np.array([np.zeros(12), np.full(12, np.nan)]))
+    with pytest.raises(ValueError, match="actions must have shape"):
+        env.step(np.zeros((3, 12)))
+    env.close()
+
+
+def test_action_prior_is_an_offset_from_the_reference(backend, motions):
+    env = make("a1_imitation_action_prior", motions, 1, backend=backend, seed=0)
+    sent = []
+    inner_step = env.backend.step
+    env.backend.step = lambda targets: sent.append(targets.copy()) or inner_step(targets)
+    env.reset(clip_ids=[1], start_times=[1.0])
+    env.step(np.zeros((1, 12)))
+    expected = motions.query(np.array([1]), np.array([1.02])).joint_pos
+    np.testing.assert_allclose(sent[0], np.clip(expected, JOINT_LOWER, JOINT_UPPER))
+    env.close()
+
+
+def test_diverged_env_is_reset_and_flagged_without_touching_the_others(backend, motions):
+    clean = make("a1_imitation", motions, 3, backend=backend, seed=0)
+    broken = make("a1_imitation", motions, 3, backend=backend, seed=0)
+    clean.reset()
+    broken.reset()
+    state = broken.backend.get_state().take(np.array([1]))
+    state.joint_vel[:] = 1e9
+    broken.backend.set_state(np.array([1]), state)
+    actions = np.zeros((3, 12))
+    a, b = clean.step(actions), broken.step(actions)
+    assert b.info["diverged"].tolist() == [False, True, False]
+    assert b.truncated[1] and not b.terminated[1] and b.reward[1] == 0.0
+    assert np.all(np.isfinite(b.obs[1]))
+    np.testing.assert_array_equal(a.obs[[0, 2]], b.obs[[0, 2]])
+    assert broken.steps[1] == 0  # already restarted on a fresh episode
+    nan_state = broken.backend.get_state().take(np.array([2]))
+    nan_state.base_pos[:] = np.nan
+    broken.backend.set_state(np.array([2]), nan_state)
+    assert broken.step(actions).info["diverged"][2]
+    clean.close()
+    broken.close()
+
+
+def test_gymnasium_view_passes_the_env_checker(backend, motions):
+    env = ImitationGymEnv(make("a1_imitation", motions, 1, backend=backend, seed=0))
+    check_env(env, skip_render_check=True)
+    obs, info = env.reset(seed=3, options={"clip_id": 1, "start_time": 0.0})
+    assert info["clip_id"] == 1 and obs.shape == (234,)
+    *_, step_info = env.step(env.action_space.sample())
+    assert {"reward/com", "reward/orientation", "reward/feet"} <= set(step_info)
+    env.close()
+
+
+def test_sb3_vecenv_autoresets_and_ppo_runs(backend, motions):
+    from stable_baselines3 import PPO
+
+    venv = ImitationVecEnv(
+        make(
+            "a1_imitation", motions, 4, backend=backend, seed=0, overrides={"episode_length_s": 0.2}
+        )
+    )
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (4, 234)
+    for _ in range(10):
+        venv.step_async(np.zeros((4, 12), dtype=np.float32))
+        obs, _, dones, infos = venv.step_wait()
+        if dones.any():
+            i = int(np.flatnonzero(dones)[0])
+            assert infos[i]["terminal_observation"].shape == (234,)
+            assert infos[i]["episode"]["l"] == 10 and "reward/com" in infos[i]["episode"]
+            assert infos[i]["TimeLimit.truncated"]
+            break
+    else:
+        pytest.fail("no episode ended within its 10-step limit")
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(256)
+    assert len(model.ep_info_buffer) > 0
+    venv.close()
+
+
+def test_unknown_backend_is_a_clear_error(backend, motions):
+    with pytest.raises(BackendUnavailableError, match="unknown backend 'bullet'"):
+        make("a1_imitation", motions, 1, backend="bullet")
