@@ -23,7 +23,7 @@ PACKAGES = (
 
 def collect() -> dict[str, Any]:
     from quadmimic import assets
-    from quadmimic.envs.backends import available_backends
+    from quadmimic.envs.backends import backend_import_status
 
     versions = {}
     for name in PACKAGES:
@@ -40,7 +40,7 @@ def collect() -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "packages": versions,
-        "backends": available_backends(),
+        "backends": backend_import_status(),
         "a1_urdf": urdf,
         "data_home": str(home),
         "data_home_from": assets.HOME_ENV + " (default ~/.quadmimic)",
@@ -58,8 +58,8 @@ def render(info: dict[str, Any]) -> str:
     for name, version in info["packages"].items():
         lines.append(f"  {name:<18} {version or 'not installed'}")
     lines.append("backends:")
-    for name, ok in info["backends"].items():
-        lines.append(f"  {name:<18} {'available' if ok else 'not installed'}")
+    for name, status in info["backends"].items():
+        lines.append(f"  {name:<18} {'imports' if status == 'ok' else status}")
     lines += [
         f"A1 URDF:      {info['a1_urdf']}",
         f"data home:    {info['data_home']}   (set by {info['data_home_from']})",

@@ -180,6 +180,10 @@ class BatchedImitationEnv:
             truncated = truncated | diverged
             self.reset(ids, clip_ids=self.clip_ids[ids])
             obs = self._obs.copy()
+        record = getattr(self.sampler, "record_episodes", None)
+        ended = terminated | truncated
+        if record is not None and ended.any():
+            record(self.clip_ids[ended], terminated[ended])
         info = {
             "clip_id": self.clip_ids.copy(),
             "time": times,

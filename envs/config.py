@@ -71,6 +71,9 @@ class SimConfig:
     num_threads: int = 2
 
     def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            _require(math.isfinite(value), f"sim.{f.name} must be finite, got {value}")
         _require(
             0.0 < self.timestep <= 0.01, f"sim.timestep must be in (0, 0.01], got {self.timestep}"
         )

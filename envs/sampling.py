@@ -1,7 +1,9 @@
 """Clip samplers: which clip an episode imitates. F4 adds AMS and prioritized sampling.
 
 A sampler is any object with ``sample(num, rng) -> clip ids``; the env calls it on every reset
-it does not get explicit clip ids for.
+it does not get explicit clip ids for. A sampler that also has
+``record_episodes(clip_ids, failed)`` is told, after every step, which episodes ended there and
+whether they ended by early termination (failure-weighted samplers learn from this).
 """
 
 from __future__ import annotations

@@ -100,12 +100,13 @@ def query_window(
     Returns (current (N,), window (N * len(offsets),) ordered env-major).
     """
     n, k = len(clip_ids), len(offsets)
-    query_times = np.concatenate([times[:, None], times[:, None] + np.asarray(offsets)], axis=1)
-    ref = motions.query(np.repeat(clip_ids, k + 1), query_times.ravel())
-    rows = np.arange(n * (k + 1)).reshape(n, k + 1)
-    current, window = rows[:, 0], rows[:, 1:].ravel()
-    pick = lambda idx: MotionState(*(getattr(ref, f)[idx] for f in ref.__dataclass_fields__))  # noqa: E731
-    return pick(current), pick(window)
+    query_times = np.concatenate([times, (times[:, None] + np.asarray(offsets)).ravel()])
+    query_clips = np.concatenate([clip_ids, np.repeat(clip_ids, k)])
+    ref = motions.query(query_clips, query_times)
+    fields = ref.__dataclass_fields__
+    current = MotionState(*(getattr(ref, f)[:n] for f in fields))
+    window = MotionState(*(getattr(ref, f)[n:] for f in fields))
+    return current, window
 
 
 def observation(state: SimState, features: RobotFeatures, window: MotionState) -> np.ndarray:

@@ -33,6 +33,8 @@ class ImitationVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
         self._episode_return = np.zeros(self.num_envs)
+        # Counted here: an env reset on the spot after a divergence reports steps == 0.
+        self._episode_length = np.zeros(self.num_envs, dtype=np.int64)
         self._episode_terms: dict[str, np.ndarray] = {}
         self._episode_start = time.perf_counter()
 
@@ -41,6 +43,7 @@ class ImitationVecEnv(VecEnv):
             self.batched.rng = np.random.default_rng(self._seed)
             self._seed = None
         self._episode_return[:] = 0.0
+        self._episode_length[:] = 0
         self._episode_terms = {}
         return self.batched.reset()
 
@@ -50,6 +53,7 @@ class ImitationVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         result = self.batched.step(self._actions)
         self._episode_return += result.reward
+        self._episode_length += 1
         for name, value in result.reward_terms.items():
             self._episode_terms.setdefault(name, np.zeros(self.num_envs))
             self._episode_terms[name] += value
@@ -64,7 +68,7 @@ class ImitationVecEnv(VecEnv):
                 infos[i]["TimeLimit.truncated"] = bool(result.truncated[i])
                 episode = {
                     "r": float(self._episode_return[i]),
-                    "l": int(self.batched.steps[i]),
+                    "l": int(self._episode_length[i]),
                     "t": elapsed,
                 }
                 episode.update({f"reward/{k}": float(v[i]) for k, v in self._episode_terms.items()})
@@ -72,6 +76,7 @@ class ImitationVecEnv(VecEnv):
                 infos[i]["clip_id"] = int(self.batched.clip_ids[i])
                 infos[i]["diverged"] = bool(result.info["diverged"][i])
             self._episode_return[ids] = 0.0
+            self._episode_length[ids] = 0
             for value in self._episode_terms.values():
                 value[ids] = 0.0
             obs = self.batched.reset(ids)

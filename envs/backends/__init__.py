@@ -25,6 +25,19 @@ def available_backends() -> dict[str, bool]:
     }
 
 
+def backend_import_status() -> dict[str, str]:
+    """Backend name -> "ok" or the import error, by importing each backend for real."""
+    status = {}
+    for name, (module_name, class_name, _engine) in BACKENDS.items():
+        try:
+            getattr(importlib.import_module(module_name), class_name)
+            importlib.import_module(BACKENDS[name][2])
+            status[name] = "ok"
+        except Exception as exc:  # any import failure is what we want to report
+            status[name] = f"{type(exc).__name__}: {exc}"
+    return status
+
+
 def create_backend(name: str, num_envs: int, params: BackendParams) -> PhysicsBackend:
     if name not in BACKENDS:
         raise BackendUnavailableError(f"unknown backend {name!r} (known: {', '.join(BACKENDS)})")
@@ -43,5 +56,6 @@ __all__ = [
     "SimState",
     "StepContacts",
     "available_backends",
+    "backend_import_status",
     "create_backend",
 ]

@@ -31,13 +31,6 @@ class SimState:
     def take(self, env_ids: np.ndarray) -> SimState:
         return SimState(*(getattr(self, f)[env_ids] for f in self.__dataclass_fields__))
 
-    def is_finite(self) -> np.ndarray:
-        return np.all(
-            np.concatenate([getattr(self, f) for f in self.__dataclass_fields__], axis=1).__abs__()
-            < np.inf,
-            axis=1,
-        )
-
 
 @dataclass
 class StepContacts:

@@ -83,39 +83,29 @@ def build_model(params: MujocoModelSpec):
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-effort, effort]
 
-    contact = mujoco.mjtSensor.mjSENS_CONTACT
-    found_only = [1, 0, 1]  # data="found", no reduction, num=1: we need only the count.
-    spec.add_sensor(
-        name=SENSOR_FLOOR_ALL,
-        type=contact,
-        objtype=mujoco.mjtObj.mjOBJ_GEOM,
-        objname=FLOOR,
-        reftype=mujoco.mjtObj.mjOBJ_XBODY,
-        refname=TRUNK_LINK,
-        intprm=found_only,
-    )
-    spec.add_sensor(
-        name=SENSOR_SELF,
-        type=contact,
-        objtype=mujoco.mjtObj.mjOBJ_XBODY,
-        objname=TRUNK_LINK,
-        reftype=mujoco.mjtObj.mjOBJ_XBODY,
-        refname=TRUNK_LINK,
-        intprm=found_only,
-    )
-    for sensor, geom in zip(SENSOR_FOOT, FOOT_GEOMS, strict=True):
-        spec.add_sensor(
-            name=sensor,
-            type=contact,
-            objtype=mujoco.mjtObj.mjOBJ_GEOM,
-            objname=FLOOR,
-            reftype=mujoco.mjtObj.mjOBJ_GEOM,
-            refname=geom,
-            intprm=found_only,
-        )
+    geom, subtree = mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_XBODY
+    _add_contact_count(spec, SENSOR_FLOOR_ALL, (geom, FLOOR), (subtree, TRUNK_LINK))
+    _add_contact_count(spec, SENSOR_SELF, (subtree, TRUNK_LINK), (subtree, TRUNK_LINK))
+    for sensor, foot in zip(SENSOR_FOOT, FOOT_GEOMS, strict=True):
+        _add_contact_count(spec, sensor, (geom, FLOOR), (geom, foot))
     model = spec.compile()
     _check_compiled(model)
     return model
+
+
+def _add_contact_count(spec, name: str, first: tuple, second: tuple) -> None:
+    """A contact sensor counting the contacts between two matched sets (geom or subtree)."""
+    import mujoco
+
+    spec.add_sensor(
+        name=name,
+        type=mujoco.mjtSensor.mjSENS_CONTACT,
+        objtype=first[0],
+        objname=first[1],
+        reftype=second[0],
+        refname=second[1],
+        intprm=[1, 0, 1],  # data="found", no reduction, num=1: only the count is needed
+    )
 
 
 def _check_compiled(model) -> None:

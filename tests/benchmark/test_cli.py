@@ -25,7 +25,7 @@ def test_info_json_names_versions_backends_and_data_home(tmp_path):
     out = _bench("info", "--json", home=tmp_path / "home")
     assert out.returncode == 0, out.stderr
     info = json.loads(out.stdout)
-    assert info["backends"]["mujoco"] is True
+    assert info["backends"]["mujoco"] == "ok"
     assert info["packages"]["mujoco"] and info["packages"]["quadmimic"]
     assert info["data_home"] == str(tmp_path / "home")
     assert info["a1_urdf"].endswith("a1.urdf")

@@ -67,6 +67,7 @@ def test_dotted_overrides_from_cli_strings():
         ("early_termination", "maybe", "must be a boolean"),
         ("reward.feet_weight", "nan", "reward.feet_weight must be >= 0"),
         ("sim.num_threads", "1.5", "must be an integer"),
+        ("sim.control_dt", "inf", "sim.control_dt must be finite"),
     ],
 )
 def test_wrong_key_or_value_is_a_clear_error(key, value, message):

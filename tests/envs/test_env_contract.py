@@ -200,3 +200,42 @@ def test_sb3_vecenv_autoresets_and_ppo_runs(backend, motions):
 def test_unknown_backend_is_a_clear_error(backend, motions):
     with pytest.raises(BackendUnavailableError, match="unknown backend 'bullet'"):
         make("a1_imitation", motions, 1, backend="bullet")
+
+
+class _RecordingSampler:
+    def __init__(self, clip: int):
+        self.clip = clip
+        self.ended: list[tuple[list[int], list[bool]]] = []
+
+    def sample(self, num, rng):
+        return np.full(num, self.clip)
+
+    def record_episodes(self, clip_ids, failed):
+        self.ended.append((clip_ids.tolist(), failed.tolist()))
+
+
+def test_sampler_is_used_and_told_how_episodes_end(backend, motions):
+    sampler = _RecordingSampler(clip=1)
+    env = make(
+        "a1_imitation",
+        motions,
+        2,
+        backend=backend,
+        seed=0,
+        sampler=sampler,
+        overrides={"episode_length_s": 0.1},
+    )
+    env.reset()
+    assert env.clip_ids.tolist() == [1, 1]
+    state = env.backend.get_state().take(np.array([0]))
+    state.base_pos[:, 2] = 0.0565
+    state.base_quat[:] = [0.0, 1.0, 0.0, 0.0]  # upside down on the trunk: terminates
+    env.backend.set_state(np.array([0]), state)
+    first = env.step(np.zeros((2, 12)))
+    assert first.terminated.tolist() == [True, False]
+    assert sampler.ended == [([1], [True])]
+    env.reset(np.array([0]))
+    for _ in range(4):
+        env.step(np.zeros((2, 12)))
+    assert sampler.ended[-1] == ([1], [False])  # env 1 reached its 5-step limit
+    env.close()
