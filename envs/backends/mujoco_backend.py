@@ -43,7 +43,6 @@ class MujocoBackend:
                 contact_timeconst=params.contact_timeconst,
             )
         )
-        self._mujoco = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         nstate = mujoco.mj_stateSize(self.model, self._spec)
         if nstate != 38:
