@@ -28,10 +28,10 @@ def available_backends() -> dict[str, bool]:
 def backend_import_status() -> dict[str, str]:
     """Backend name -> "ok" or the import error, by importing each backend for real."""
     status = {}
-    for name, (module_name, class_name, _engine) in BACKENDS.items():
+    for name, (module_name, class_name, engine) in BACKENDS.items():
         try:
             getattr(importlib.import_module(module_name), class_name)
-            importlib.import_module(BACKENDS[name][2])
+            importlib.import_module(engine)
             status[name] = "ok"
         except Exception as exc:  # any import failure is what we want to report
             status[name] = f"{type(exc).__name__}: {exc}"
