@@ -1,12 +1,17 @@
 """The ``bench`` command line.
 
+Each command group lives in its own module with ``register(subparsers)``; this file only wires
+them together and turns user errors into one line and exit status 2.
+
 bench info [--json]
-bench perf env [--backend mujoco] [--json] [--seconds S] [--repeats R] [-o key=value ...]
+bench perf env [--backend mujoco|pybullet] [--json] [--seconds S] [--repeats R] [-o key=value ...]
+bench motions ...            (quadmimic.benchmark.motions_cli)
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import sys
 
@@ -14,7 +19,28 @@ from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
 from quadmimic.envs.motion.clip import ClipFormatError
 
-USER_ERRORS = (ConfigError, ClipFormatError, BackendUnavailableError, FileNotFoundError, ValueError)
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    ConfigError,
+    ClipFormatError,
+    BackendUnavailableError,
+    FileNotFoundError,
+    ValueError,
+)
+
+# Modules with ``register(subparsers, perf_subparsers)`` and optionally ``USER_ERRORS``.
+COMMAND_MODULES = ("quadmimic.benchmark.motions_cli",)
+
+
+def add_override_option(parser: argparse.ArgumentParser) -> None:
+    """``-o key=value`` (repeatable): a dotted task-config override."""
+    parser.add_argument(
+        "-o",
+        "--override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="task config override, e.g. sim.timestep=0.001",
+    )
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -39,6 +65,10 @@ def _perf_env(args: argparse.Namespace) -> int:
     return 0
 
 
+def _command_modules():
+    return [importlib.import_module(name) for name in COMMAND_MODULES]
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench", description="quadmimic benchmark suite")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -55,23 +85,22 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--num-envs", type=int, nargs="+", default=[1, 8, 32])
     env.add_argument("--seconds", type=float, default=1.5, help="per measurement")
     env.add_argument("--repeats", type=int, default=3, help="interleaved rounds (medians)")
-    env.add_argument(
-        "-o",
-        "--override",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="task config override, e.g. sim.timestep=0.001",
-    )
+    add_override_option(env)
     env.set_defaults(func=_perf_env)
+
+    for module in _command_modules():
+        module.register(sub, perf_sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    errors = USER_ERRORS + tuple(
+        error for module in _command_modules() for error in getattr(module, "USER_ERRORS", ())
+    )
     try:
         return args.func(args)
-    except USER_ERRORS as exc:
+    except errors as exc:
         print(f"bench: error: {exc}", file=sys.stderr)
         return 2
 
