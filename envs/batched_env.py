@@ -22,6 +22,7 @@ from quadmimic.envs.task import (
     query_window,
     reward_terms,
     robot_features,
+    tracking_errors,
 )
 
 
@@ -163,6 +164,7 @@ class BatchedImitationEnv:
             self.motions, self.clip_ids, times, self.layout.reference_offsets
         )
         terms = reward_terms(self.config.reward, features, ref)
+        errors = tracking_errors(features, ref)
         reward = sum(terms.values())
 
         terminated = contacts.bad_contact & self.config.early_termination
@@ -190,6 +192,7 @@ class BatchedImitationEnv:
             "foot_contact": contacts.foot_contact,
             "bad_contact": contacts.bad_contact,
             "diverged": diverged,
+            **{f"{name}_error": value for name, value in errors.items()},
         }
         return StepResult(obs, reward, terminated, truncated, terms, info)
 

@@ -143,3 +143,19 @@ def reward_terms(
         * np.exp(-config.orientation_sensitivity * rot_err),
         "feet": config.feet_weight * np.exp(-config.feet_sensitivity * feet_err),
     }
+
+
+def tracking_errors(features: RobotFeatures, ref: MotionState) -> dict[str, np.ndarray]:
+    """Unweighted tracking errors (N,) each, in physical units, for evaluation.
+
+    ``com``: CoM distance (m); ``orientation``: geodesic angle between the base rotations
+    (rad); ``feet``: mean foot distance over the four feet (m).
+    """
+    kin = features.kin
+    relative = np.einsum("nji,njk->nik", ref.base_rot, kin.base_rot)
+    cos_angle = np.clip((np.trace(relative, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    return {
+        "com": np.linalg.norm(ref.com - kin.com, axis=1),
+        "orientation": np.arccos(cos_angle),
+        "feet": np.linalg.norm(ref.feet - kin.feet, axis=2).mean(axis=1),
+    }

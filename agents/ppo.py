@@ -1,0 +1,84 @@
+"""Building the SB3 PPO learner and the deterministic policy from a :class:`TrainConfig`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+
+from quadmimic.agents.config import PPOConfig, TrainConfig
+
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
+    "leaky_relu": torch.nn.LeakyReLU,
+    "tanh": torch.nn.Tanh,
+    "relu": torch.nn.ReLU,
+    "elu": torch.nn.ELU,
+}
+
+
+def policy_kwargs(ppo: PPOConfig) -> dict:
+    arch = list(ppo.net_arch)
+    return {
+        "net_arch": {"pi": arch, "vf": arch},  # separate policy and value networks (paper)
+        "activation_fn": ACTIVATIONS[ppo.activation],
+        "log_std_init": ppo.log_std_init,
+    }
+
+
+def wrap_env(venv: VecEnv, config: TrainConfig) -> VecEnv:
+    """Observation normalisation (SB3's VecNormalize) when the config asks for it."""
+    if not config.ppo.normalize_observations:
+        return venv
+    return VecNormalize(
+        venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=config.ppo.gamma
+    )
+
+
+def build_ppo(config: TrainConfig, venv: VecEnv) -> PPO:
+    ppo = config.ppo
+    return PPO(
+        "MlpPolicy",
+        venv,
+        learning_rate=ppo.learning_rate,
+        n_steps=ppo.n_steps,
+        batch_size=ppo.batch_size,
+        n_epochs=ppo.n_epochs,
+        gamma=ppo.gamma,
+        gae_lambda=ppo.gae_lambda,
+        clip_range=ppo.clip_range,
+        ent_coef=ppo.ent_coef,
+        vf_coef=ppo.vf_coef,
+        max_grad_norm=ppo.max_grad_norm,
+        target_kl=ppo.target_kl,
+        policy_kwargs=policy_kwargs(ppo),
+        seed=config.seed,
+        device="cpu",
+        verbose=0,
+    )
+
+
+def deterministic_policy(
+    model: PPO, obs_mean: np.ndarray | None, obs_var: np.ndarray | None, clip_obs: float = 10.0
+) -> Callable[[np.ndarray], np.ndarray]:
+    """obs (N, D) → actions (N, 12): the policy's mean action, with the training-time
+    observation normalisation frozen."""
+    policy = model.policy
+    policy.set_training_mode(False)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        x = obs.astype(np.float32)
+        if obs_mean is not None:
+            x = np.clip((x - obs_mean) / np.sqrt(obs_var + 1e-8), -clip_obs, clip_obs)
+        with torch.no_grad():
+            actions = policy._predict(torch.as_tensor(x, dtype=torch.float32), deterministic=True)
+        low, high = model.action_space.low, model.action_space.high
+        return np.clip(actions.numpy().astype(np.float64), low, high)
+
+    return act
+
+
+def normalizer_of(venv: VecEnv) -> VecNormalize | None:
+    return venv if isinstance(venv, VecNormalize) else None

@@ -1,0 +1,211 @@
+"""A training run on disk; nothing in it is ever half-written.
+
+::
+
+    RUN/
+      config.json          the TrainConfig (its hash names the run by default)
+      metrics.csv          one row per policy iteration (pandas.read_csv)
+      checkpoints/iter_000050/  model.zip (policy + optimizer), obs_norm.npz, state.json
+      eval/                per-clip and per-type evaluation tables (CSV)
+      recordings/          Rerun recordings of evaluation rollouts
+      status.json          running | finished, last iteration
+
+Checkpoints are written into a temporary directory and renamed into place, so a directory
+named ``iter_*`` is complete. Metric rows are appended and flushed one by one; on resume rows
+after the checkpoint's iteration (and a torn last line from a kill) are dropped, so every
+iteration appears exactly once.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+from quadmimic.agents.config import TrainConfig, load_config_text, save_config
+from quadmimic.envs.config import ConfigError
+
+
+class RunError(RuntimeError):
+    """A run directory is missing, foreign, or does not match the requested config."""
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class MetricsTable:
+    """Append-only CSV with a fixed header; one row per iteration."""
+
+    def __init__(self, path: Path, columns: list[str]):
+        self.path = path
+        self.columns = columns
+
+    def ensure(self) -> None:
+        if not self.path.exists():
+            write_atomic(self.path, ",".join(self.columns) + "\n")
+            return
+        header = self.path.read_text().split("\n", 1)[0].split(",")
+        if header != self.columns:
+            raise RunError(
+                f"{self.path} has columns {header[:4]}…, this run writes {self.columns[:4]}…; "
+                "it belongs to another version of the trainer"
+            )
+
+    def append(self, row: dict[str, Any]) -> None:
+        unknown = set(row) - set(self.columns)
+        if unknown:
+            raise KeyError(f"metric(s) not in the table's columns: {sorted(unknown)}")
+        buffer = io.StringIO()
+        csv.writer(buffer, lineterminator="\n").writerow(
+            [_cell(row.get(c)) for c in self.columns]
+        )
+        with open(self.path, "a") as f:
+            f.write(buffer.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+
+    def truncate_after(self, iteration: int) -> int:
+        """Keep rows with ``iteration <= iteration`` (and only whole rows); returns kept rows."""
+        text = self.path.read_text() if self.path.exists() else ""
+        lines = text.split("\n")
+        header, body = lines[0], lines[1:]
+        complete = text.endswith("\n")
+        if not complete:
+            body = body[:-1]  # torn last line: the process died mid-write
+        kept = []
+        for line in body:
+            if not line:
+                continue
+            fields = next(csv.reader([line]))
+            if len(fields) != len(self.columns):
+                break
+            if int(fields[0]) > iteration:
+                break
+            kept.append(line)
+        write_atomic(self.path, "\n".join([header, *kept]) + "\n")
+        return len(kept)
+
+
+def _cell(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+class RunDirectory:
+    """Paths and bookkeeping of one run."""
+
+    def __init__(self, path: Path | str):
+        self.path = Path(path)
+
+    # -- layout ----------------------------------------------------------------------------
+    @property
+    def config_path(self) -> Path:
+        return self.path / "config.json"
+
+    @property
+    def metrics_path(self) -> Path:
+        return self.path / "metrics.csv"
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.path / "checkpoints"
+
+    @property
+    def eval_dir(self) -> Path:
+        return self.path / "eval"
+
+    @property
+    def recordings(self) -> Path:
+        return self.path / "recordings"
+
+    # -- config ----------------------------------------------------------------------------
+    def exists(self) -> bool:
+        return self.config_path.exists()
+
+    def load_config(self) -> TrainConfig:
+        if not self.config_path.exists():
+            raise RunError(f"{self.path} is not a run directory (no config.json)")
+        try:
+            return load_config_text(self.config_path.read_text())
+        except ConfigError as exc:
+            raise RunError(f"{self.config_path}: {exc}") from exc
+
+    def initialise(self, config: TrainConfig) -> None:
+        """Create the run, or accept an existing one with the same config."""
+        if self.exists():
+            existing = self.load_config()
+            if existing != config:
+                raise RunError(
+                    f"{self.path} holds a run with a different config; use --resume to continue "
+                    "it, or another directory"
+                )
+            return
+        self.path.mkdir(parents=True, exist_ok=True)
+        write_atomic(self.config_path, save_config(config))
+
+    # -- status ----------------------------------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        path = self.path / "status.json"
+        return json.loads(path.read_text()) if path.exists() else {"state": "new"}
+
+    def set_status(self, **fields: Any) -> None:
+        write_atomic(self.path / "status.json", json.dumps(fields, indent=2) + "\n")
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def checkpoint_dir(self, iteration: int) -> Path:
+        return self.checkpoints / f"iter_{iteration:06d}"
+
+    def list_checkpoints(self) -> list[int]:
+        if not self.checkpoints.is_dir():
+            return []
+        return sorted(
+            int(p.name[5:])
+            for p in self.checkpoints.iterdir()
+            if p.is_dir() and p.name.startswith("iter_") and p.name[5:].isdigit()
+        )
+
+    def latest_checkpoint(self) -> int | None:
+        found = self.list_checkpoints()
+        return found[-1] if found else None
+
+    def begin_checkpoint(self, iteration: int) -> Path:
+        tmp = self.checkpoints / f".tmp_iter_{iteration:06d}"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir(parents=True)
+        return tmp
+
+    def commit_checkpoint(self, tmp: Path, iteration: int) -> Path:
+        final = self.checkpoint_dir(iteration)
+        if final.exists():  # re-reached after a resume: the new one replaces it
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+        return final
+
+
+def resolve_run(spec: str | Path) -> RunDirectory:
+    """A run by path, or by name under the data directory's ``runs/``."""
+    from quadmimic.assets import runs_dir
+
+    path = Path(spec)
+    if not path.exists() and not path.is_absolute():
+        path = runs_dir() / spec
+    run = RunDirectory(path)
+    if not run.exists():
+        raise RunError(f"no run at {spec!r} (looked in {path})")
+    return run

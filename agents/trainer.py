@@ -1,0 +1,150 @@
+"""Training, top to bottom: clips → sampler → env → PPO → learn with the iteration callback.
+
+``train(config, run_dir)`` starts or continues a run; ``resume=True`` continues from the last
+checkpoint (after a kill at any moment) with the metrics table cut back to that checkpoint, so
+every iteration is recorded exactly once. After the last iteration the final policy is
+evaluated on the training clips and the result written to ``eval/``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import torch
+
+from quadmimic.agents.callbacks import IterationCallback, metric_columns
+from quadmimic.agents.checkpoint import load_checkpoint, restore_training, save_checkpoint
+from quadmimic.agents.clipsets import load_clips
+from quadmimic.agents.config import TrainConfig
+from quadmimic.agents.evaluate import ClipEvaluator
+from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of, wrap_env
+from quadmimic.agents.progress import Progress
+from quadmimic.agents.run_dir import MetricsTable, RunDirectory, RunError
+from quadmimic.agents.samplers import make_sampler
+from quadmimic.envs.registry import make
+from quadmimic.envs.task import REWARD_TERMS
+from quadmimic.envs.vec_env import ImitationVecEnv
+
+
+@dataclass
+class TrainResult:
+    run: RunDirectory
+    iterations: int
+    stopped_early: bool
+    metrics: pd.DataFrame
+
+
+def train(
+    config: TrainConfig,
+    run_dir: Path | str,
+    resume: bool = False,
+    progress: bool | None = None,
+    on_iteration: Callable[[int, dict[str, Any]], bool] | None = None,
+    final_evaluation: bool = True,
+) -> TrainResult:
+    """Train ``config`` in ``run_dir``; ``on_iteration(i, row)`` returning True stops early."""
+    torch.set_num_threads(config.torch_threads)
+    run = RunDirectory(run_dir)
+    if resume:
+        if not run.exists():
+            raise RunError(f"nothing to resume at {run.path}")
+        stored = run.load_config()
+        if stored != config:
+            raise RunError(f"{run.path} was started with another config; resume it as it is")
+    else:
+        if run.exists() and run.latest_checkpoint() is not None:
+            raise RunError(f"{run.path} already has checkpoints; pass resume=True (--resume)")
+        run.initialise(config)
+
+    # The clips, the sampler that picks them, and the batched env on the chosen backend.
+    motions = load_clips(config.clips)
+    sampler = make_sampler(config.sampler, len(motions))
+    batched = make(
+        config.env,
+        motions,
+        num_envs=config.num_envs,
+        backend=config.backend,
+        config=config.task,
+        sampler=sampler,
+        seed=config.seed,
+    )
+    venv = wrap_env(ImitationVecEnv(batched), config)
+    evaluator = ClipEvaluator(motions, config.task, config.eval, backend=config.backend)
+
+    metrics = MetricsTable(
+        run.metrics_path, metric_columns(REWARD_TERMS, tuple(sampler.stats()))
+    )
+    start_iteration, wall_offset = 0, 0.0
+    checkpoint = None
+    if resume and run.latest_checkpoint() is not None:
+        checkpoint = load_checkpoint(run)
+    if checkpoint is not None:
+        model = restore_training(checkpoint, venv, sampler, batched)
+        start_iteration = checkpoint.iteration
+        metrics.ensure()
+        metrics.truncate_after(start_iteration)
+        previous = pd.read_csv(run.metrics_path)
+        wall_offset = float(previous["wall_s"].iloc[-1]) if len(previous) else 0.0
+    else:
+        model = build_ppo(config, venv)
+        metrics.ensure()
+        metrics.truncate_after(0)
+    normalizer = normalizer_of(venv)
+
+    def policy():
+        if normalizer is None:
+            return deterministic_policy(model, None, None)
+        rms = normalizer.obs_rms
+        return deterministic_policy(model, rms.mean.astype("float32"), rms.var)
+
+    def evaluate(iteration: int) -> dict[str, float]:
+        result = evaluator.run(policy())
+        sampler.update_from_evaluation(result.survived, iteration)
+        return result.summary()
+
+    def checkpoint_at(iteration: int) -> None:
+        save_checkpoint(run, iteration, model, normalizer, sampler, batched.rng)
+        run.set_status(state="running", iteration=iteration, checkpoint=iteration)
+
+    bar = Progress(config.iterations, start_iteration, enabled=progress)
+    callback = IterationCallback(
+        config,
+        metrics,
+        sampler,
+        evaluate,
+        checkpoint_at,
+        start_iteration,
+        wall_offset,
+        bar,
+        on_iteration,
+    )
+    remaining = config.total_steps - start_iteration * config.steps_per_iteration
+    began = time.perf_counter()
+    try:
+        if remaining > 0:
+            model.learn(
+                remaining,
+                callback=callback,
+                reset_num_timesteps=checkpoint is None,
+                log_interval=None,
+            )
+    finally:
+        evaluator.close()
+        venv.close()
+    stopped_early = callback.iteration < config.iterations
+    run.set_status(
+        state="stopped" if stopped_early else "finished",
+        iteration=callback.iteration,
+        checkpoint=run.latest_checkpoint(),
+        train_seconds=time.perf_counter() - began,
+    )
+    if final_evaluation and not stopped_early:
+        from quadmimic.agents.eval_run import evaluate_run
+
+        evaluate_run(run, tag="final", record=config.record_clips)
+    return TrainResult(run, callback.iteration, stopped_early, pd.read_csv(run.metrics_path))

@@ -1,0 +1,167 @@
+"""``bench perf learn``: how fast training runs here, and how fast it learns.
+
+- ``speed``: end-to-end training env steps/s with the project's PPO settings and the share of
+  wall time in the learner (``model.train``), beside SB3's default PPO update (10 epochs of 64)
+  on the same env, interleaved, medians over iterations.
+- ``trot``: one 0.5 m/s trot clip; wall time and env steps until the deterministic policy
+  survives the full 10 s from t = 0 with a mean CoM error under 0.1 m (checked every 10
+  iterations). Target: 15 min and 3 M env steps.
+- ``nightly``: the ``nightly`` clip set with AMS for a fixed wall-clock budget (60 min), then
+  every clip evaluated: clips survived and clips tracked.
+"""
+
+from __future__ import annotations
+
+import statistics
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from quadmimic.agents.config import train_config
+from quadmimic.agents.eval_run import evaluate_run
+from quadmimic.agents.trainer import train
+
+TROT_TARGET_S = 15 * 60
+TROT_TARGET_STEPS = 3_000_000
+TROT_COM_THRESHOLD = 0.1
+SB3_DEFAULT_UPDATE = {"ppo.n_epochs": 10, "ppo.batch_size": 64}
+
+
+def _speed(out: Path, iterations: int) -> dict[str, Any]:
+    results = {}
+    for label, overrides in (("ours", {}), ("sb3_default_update", SB3_DEFAULT_UPDATE)):
+        config = train_config(
+            {"clips": "trot", "iterations": iterations, "checkpoint_every": 10_000},
+            {"sampler.name": "uniform", "eval.interval": 10_000, **overrides},
+        )
+        result = train(config, out / f"speed_{label}", progress=False, final_evaluation=False)
+        rows = result.metrics.iloc[1:]  # the first iteration includes warm-up
+        per_step_update = rows["train/update_s"] / config.steps_per_iteration * 1e6
+        results[label] = {
+            "steps_per_s": float(statistics.median(rows["train/steps_per_s"])),
+            "learner_share": float(statistics.median(rows["train/learner_share"])),
+            "learner_us_per_step": float(statistics.median(per_step_update)),
+        }
+    ours, default = results["ours"], results["sb3_default_update"]
+    return {
+        "train_steps_per_s": ours["steps_per_s"],
+        "learner_share": ours["learner_share"],
+        "learner_us_per_step": ours["learner_us_per_step"],
+        "sb3_default_update": default,
+        "learner_speedup_vs_sb3_default": default["learner_us_per_step"]
+        / ours["learner_us_per_step"],
+    }
+
+
+def _trot(out: Path, minutes: float) -> dict[str, Any]:
+    config = train_config(
+        {"clips": "trot", "iterations": 100_000, "checkpoint_every": 100},
+        {"sampler.name": "uniform", "eval.interval": 10},
+    )
+    began = time.perf_counter()
+    curve: list[dict[str, float]] = []
+    reached: dict[str, Any] = {}
+
+    def check(iteration: int, row: dict[str, Any]) -> bool:
+        wall = time.perf_counter() - began
+        if "eval/survived" in row:
+            curve.append(
+                {
+                    "iteration": iteration,
+                    "env_steps": int(row["timesteps"]),
+                    "wall_s": round(wall, 1),
+                    "survived": bool(row["eval/survived"]),
+                    "com_error": round(float(row["eval/com_error"]), 4),
+                }
+            )
+            if row["eval/survived"] == 1 and row["eval/com_error"] < TROT_COM_THRESHOLD:
+                reached.update(curve[-1])
+                return True
+        return wall > minutes * 60
+
+    train(config, out / "trot", progress=None, on_iteration=check, final_evaluation=False)
+    wall = reached.get("wall_s", time.perf_counter() - began)
+    steps = reached.get("env_steps", curve[-1]["env_steps"] if curve else 0)
+    return {
+        "wall_s": round(float(wall), 1),
+        "env_steps": int(steps),
+        "reached": bool(reached),
+        "target_met": bool(reached) and wall <= TROT_TARGET_S and steps <= TROT_TARGET_STEPS,
+        "curve": curve,
+    }
+
+
+def _nightly(out: Path, minutes: float, clips: str) -> dict[str, Any]:
+    config = train_config(
+        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100},
+        {"sampler.name": "ams"},
+    )
+    began = time.perf_counter()
+    result = train(
+        config,
+        out / "nightly",
+        progress=None,
+        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
+        final_evaluation=False,
+    )
+    evaluation = evaluate_run(result.run, tag="final")
+    per_clip = evaluation.per_clip
+    return {
+        "clips": len(per_clip),
+        "survived": int(per_clip["survived"].sum()),
+        "tracked": int(per_clip["tracked"].sum()),
+        "minutes": minutes,
+        "iterations": result.iterations,
+        "env_steps": int(result.metrics["timesteps"].iloc[-1]),
+        "by_type": evaluation.by_type[["clips", "survived", "tracked"]].to_dict(orient="index"),
+    }
+
+
+def run(
+    only: str | None = None,
+    trot_minutes: float = 20.0,
+    nightly_minutes: float = 60.0,
+    speed_iterations: int = 8,
+    nightly_clips: str = "nightly",
+    out_dir: Path | None = None,
+) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory(prefix="quadmimic_perf_learn_") as tmp:
+        out = Path(out_dir) if out_dir else Path(tmp)
+        result: dict[str, Any] = {}
+        if only in (None, "speed"):
+            result.update(_speed(out, speed_iterations))
+        if only in (None, "trot"):
+            result["trot"] = _trot(out, trot_minutes)
+        if only in (None, "nightly"):
+            result["nightly"] = _nightly(out, nightly_minutes, nightly_clips)
+    return result
+
+
+def render(result: dict[str, Any]) -> str:
+    lines = []
+    if "train_steps_per_s" in result:
+        d = result["sb3_default_update"]
+        lines += [
+            f"training: {result['train_steps_per_s']:,.0f} env steps/s end to end, "
+            f"learner {100 * result['learner_share']:.0f} % of the time "
+            f"({result['learner_us_per_step']:.0f} µs/step)",
+            f"SB3 default update (10 epochs × 64): {d['steps_per_s']:,.0f} steps/s, learner "
+            f"{100 * d['learner_share']:.0f} % ({d['learner_us_per_step']:.0f} µs/step); ours is "
+            f"×{result['learner_speedup_vs_sb3_default']:.1f} faster per step",
+        ]
+    if "trot" in result:
+        t = result["trot"]
+        verdict = "reached" if t["reached"] else "NOT reached"
+        lines.append(
+            f"trot 0.5 m/s: {verdict} after {t['wall_s'] / 60:.1f} min and "
+            f"{t['env_steps'] / 1e6:.2f} M env steps (target 15 min, 3 M: "
+            f"{'met' if t['target_met'] else 'not met'})"
+        )
+    if "nightly" in result:
+        n = result["nightly"]
+        lines.append(
+            f"nightly set, AMS, {n['minutes']:g} min: {n['survived']}/{n['clips']} survived, "
+            f"{n['tracked']}/{n['clips']} tracked ({n['env_steps'] / 1e6:.1f} M env steps)"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,114 @@
+"""``bench train``, ``bench eval`` and ``bench perf learn``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from quadmimic.agents.run_dir import RunError
+
+USER_ERRORS = (RunError,)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from quadmimic.agents.config import config_hash, train_config
+    from quadmimic.agents.run_dir import resolve_run
+    from quadmimic.agents.trainer import train
+    from quadmimic.assets import runs_dir
+    from quadmimic.envs.config import ConfigError, parse_overrides
+
+    overrides = parse_overrides(args.override)
+    if args.clips:
+        overrides["clips"] = args.clips
+    if args.resume:
+        if args.config or overrides:
+            raise RunError("--resume continues a run with its stored config; drop --config/-o")
+        run = resolve_run(args.resume)
+        config = run.load_config()
+        path = run.path
+    else:
+        base = {}
+        if args.config:
+            try:
+                base = json.loads(Path(args.config).read_text())
+            except json.JSONDecodeError as exc:
+                raise ConfigError(f"{args.config} is not valid JSON: {exc}") from exc
+        config = train_config(base, overrides)
+        path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
+    print(f"run: {path}")
+    result = train(config, path, resume=bool(args.resume), progress=None)
+    final = result.run.eval_dir / "final.json"
+    if final.exists():
+        print(final.read_text().strip())
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from quadmimic.agents.eval_run import evaluate_run
+    from quadmimic.agents.run_dir import resolve_run
+
+    run = resolve_run(args.run)
+    result = evaluate_run(
+        run,
+        checkpoint=args.checkpoint,
+        clips=args.clips,
+        friction=args.friction,
+        backend=args.backend,
+        record=tuple(args.record or ()),
+    )
+    if args.json:
+        print(result.by_type.reset_index().to_json(orient="records"))
+    else:
+        print(f"evaluation {result.tag} of {run.path}")
+        print(result.by_type.to_string(float_format=lambda v: f"{v:.3f}"))
+        for path in result.recordings:
+            print(f"recording: {path}")
+    return 0
+
+
+def _perf_learn(args: argparse.Namespace) -> int:
+    from quadmimic.benchmark import perf_learn
+
+    result = perf_learn.run(
+        only=args.only,
+        trot_minutes=args.trot_minutes,
+        nightly_minutes=args.nightly_minutes,
+        speed_iterations=args.speed_iterations,
+        nightly_clips=args.nightly_clips,
+        out_dir=Path(args.out) if args.out else None,
+    )
+    print(json.dumps(result) if args.json else perf_learn.render(result))
+    return 0
+
+
+def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersAction) -> None:
+    from quadmimic.benchmark.cli import add_override_option
+
+    train = sub.add_parser("train", help="train a policy (PPO) into a run directory")
+    train.add_argument("--config", help="JSON train config (only the keys that differ)")
+    train.add_argument("--clips", help="clip set: dataset name, clip dir/file, or trot|stand")
+    train.add_argument("--run-dir", help="where to write (default: runs/train-<config hash>)")
+    train.add_argument("--resume", metavar="RUN", help="continue RUN from its last checkpoint")
+    add_override_option(train)
+    train.set_defaults(func=_train)
+
+    ev = sub.add_parser("eval", help="evaluate a run's policy on every clip of a set")
+    ev.add_argument("run", help="run directory or name under runs/")
+    ev.add_argument("--clips", help="clip set (default: the run's training clips)")
+    ev.add_argument("--friction", type=float, help="ground friction μ (default: as trained)")
+    ev.add_argument("--backend", help="physics backend (default: as trained)")
+    ev.add_argument("--checkpoint", type=int, help="iteration (default: the latest)")
+    ev.add_argument("--record", nargs="*", metavar="CLIP", help="clip names to record (Rerun)")
+    ev.add_argument("--json", action="store_true")
+    ev.set_defaults(func=_eval)
+
+    learn = perf_sub.add_parser("learn", help="training speed and time-to-learn benchmarks")
+    learn.add_argument("--json", action="store_true", help="print one JSON object")
+    learn.add_argument("--only", choices=["speed", "trot", "nightly"], help="run one part")
+    learn.add_argument("--trot-minutes", type=float, default=20.0, help="trot budget")
+    learn.add_argument("--nightly-minutes", type=float, default=60.0, help="nightly budget")
+    learn.add_argument("--speed-iterations", type=int, default=8)
+    learn.add_argument("--nightly-clips", default="nightly", help="clip set of the AMS part")
+    learn.add_argument("--out", help="keep the benchmark's runs here (default: a temp dir)")
+    learn.set_defaults(func=_perf_learn)

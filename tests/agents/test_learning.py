@@ -1,0 +1,36 @@
+"""One small, real learning run: PPO must learn to follow the 0.5 m/s trot.
+
+At iteration 0 the deterministic policy (zero offsets = standing) survives the clip with a mean
+CoM error of 2.5 m: the reference walks away. A trainer that does not learn (no gradient
+step, wrong advantage sign, observations shuffled, actions ignored) stays there; the working
+one gets under 0.5 m within ~100 iterations (320 k env steps, about 1.5 min here).
+"""
+
+from __future__ import annotations
+
+from quadmimic.agents.config import train_config
+from quadmimic.agents.trainer import train
+
+ITERATIONS = 100
+THRESHOLD_M = 1.0
+
+
+def test_ppo_learns_to_follow_the_trot(tmp_path):
+    config = train_config(
+        {"clips": "trot", "iterations": ITERATIONS, "checkpoint_every": ITERATIONS},
+        {"sampler.name": "uniform", "eval.interval": 10, "seed": 0},
+    )
+    result = train(config, tmp_path / "run", progress=False)
+    evals = result.metrics.dropna(subset=["eval/com_error"])
+    assert len(evals) == ITERATIONS // 10
+    first = evals.iloc[0]
+    survived = evals[evals["eval/survived"] == 1]
+    best = survived["eval/com_error"].min()
+    assert first["eval/com_error"] > 2.0, "the untrained policy should lag the reference"
+    assert best < THRESHOLD_M, (
+        f"best mean CoM error {best:.2f} m after {ITERATIONS} iterations; "
+        f"curve {evals['eval/com_error'].round(2).tolist()}"
+    )
+    # Reward rises with tracking: the last iterations earn more per step than the first.
+    rewards = result.metrics["train/reward_mean"]
+    assert rewards.iloc[-10:].mean() > rewards.iloc[:10].mean() * 1.2

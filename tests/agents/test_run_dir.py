@@ -1,0 +1,59 @@
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from quadmimic.agents.config import train_config
+from quadmimic.agents.run_dir import MetricsTable, RunDirectory, RunError
+
+
+def test_truncate_keeps_whole_rows_up_to_the_checkpoint(tmp_path):
+    table = MetricsTable(tmp_path / "metrics.csv", ["iteration", "timesteps", "reward"])
+    table.ensure()
+    for i in range(1, 6):
+        table.append({"iteration": i, "timesteps": 10 * i, "reward": 0.5 * i})
+    with open(table.path, "a") as f:
+        f.write("6,60,3.")  # a kill mid-write
+    assert table.truncate_after(3) == 3
+    frame = pd.read_csv(table.path)
+    assert frame["iteration"].tolist() == [1, 2, 3]
+    table.append({"iteration": 4, "timesteps": 40})
+    frame = pd.read_csv(table.path)
+    assert frame["iteration"].tolist() == [1, 2, 3, 4]
+    assert pd.isna(frame["reward"].iloc[-1])
+
+
+def test_torn_line_is_dropped_even_without_a_checkpoint_cut(tmp_path):
+    table = MetricsTable(tmp_path / "metrics.csv", ["iteration", "x"])
+    table.ensure()
+    table.append({"iteration": 1, "x": 1.0})
+    with open(table.path, "a") as f:
+        f.write("2,")
+    table.truncate_after(10)
+    assert pd.read_csv(table.path)["iteration"].tolist() == [1]
+
+
+def test_unknown_metric_and_foreign_header_are_refused(tmp_path):
+    table = MetricsTable(tmp_path / "metrics.csv", ["iteration", "x"])
+    table.ensure()
+    with pytest.raises(KeyError, match="y"):
+        table.append({"iteration": 1, "y": 2})
+    with pytest.raises(RunError, match="another version"):
+        MetricsTable(table.path, ["iteration", "z"]).ensure()
+
+
+def test_a_run_directory_refuses_a_different_config(tmp_path):
+    run = RunDirectory(tmp_path / "run")
+    run.initialise(train_config(overrides={"seed": 1}))
+    run.initialise(train_config(overrides={"seed": 1}))  # same config: fine
+    with pytest.raises(RunError, match="different config"):
+        run.initialise(train_config(overrides={"seed": 2}))
+
+
+def test_checkpoints_appear_only_when_complete(tmp_path):
+    run = RunDirectory(tmp_path / "run")
+    tmp = run.begin_checkpoint(4)
+    (tmp / "model.zip").write_bytes(b"partial")
+    assert run.latest_checkpoint() is None  # a kill here leaves no iter_000004
+    run.commit_checkpoint(tmp, 4)
+    assert run.latest_checkpoint() == 4

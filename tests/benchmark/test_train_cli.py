@@ -1,0 +1,92 @@
+"""``bench train`` / ``bench eval`` / ``bench perf learn`` at tiny budgets, in-process."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from quadmimic.benchmark.cli import main
+
+TINY = [
+    "--clips",
+    "stand_trot",
+    "-o",
+    "num_envs=4",
+    "-o",
+    "iterations=3",
+    "-o",
+    "ppo.n_steps=8",
+    "-o",
+    "ppo.batch_size=32",
+    "-o",
+    "checkpoint_every=2",
+    "-o",
+    "eval.interval=2",
+]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    run = tmp_path_factory.mktemp("cli") / "run"
+    assert main(["train", *TINY, "--run-dir", str(run)]) == 0
+    return run
+
+
+def test_train_writes_config_metrics_checkpoints_and_final_eval(trained):
+    metrics = pd.read_csv(trained / "metrics.csv")
+    assert metrics["iteration"].tolist() == [1, 2, 3]
+    assert {"reward/com", "train/learner_share", "ams/unsuccessful"} <= set(metrics.columns)
+    assert sorted(p.name for p in (trained / "checkpoints").iterdir()) == [
+        "iter_000002",
+        "iter_000003",
+    ]
+    final = json.loads((trained / "eval" / "final.json").read_text())
+    assert final["eval/clips"] == 2
+
+
+def test_eval_at_another_friction_prints_per_type_json(trained, capsys):
+    assert main(["eval", str(trained), "--friction", "0.3", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert {r["motion_type"] for r in rows} == {"stand", "trot", "all"}
+    assert (trained / "eval" / "stand_trot-mujoco-mu0.3-iter3.csv").exists()
+
+
+def test_user_errors_exit_2_with_one_line(trained, tmp_path, capsys):
+    assert main(["eval", str(tmp_path / "nothing")]) == 2
+    assert "no run" in capsys.readouterr().err
+    assert main(["eval", str(trained), "--backend", "warp"]) == 2
+    assert "unknown backend" in capsys.readouterr().err
+    assert main(["train", "--clips", "trot", "-o", "ppo.epochs=3"]) == 2
+    assert "did you mean ppo.n_epochs" in capsys.readouterr().err
+    assert main(["train", *TINY, "--run-dir", str(trained)]) == 2  # has checkpoints already
+    assert "--resume" in capsys.readouterr().err
+    assert main(["eval", str(trained), "--record", "no_such_clip"]) == 2
+    assert "no_such_clip" in capsys.readouterr().err
+
+
+def test_perf_learn_json_has_the_documented_keys(tmp_path, capsys):
+    code = main(
+        [
+            "perf",
+            "learn",
+            "--json",
+            "--speed-iterations",
+            "2",
+            "--trot-minutes",
+            "0.01",
+            "--nightly-minutes",
+            "0.01",
+            "--nightly-clips",
+            "stand_trot",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["train_steps_per_s"] > 0 and 0 < result["learner_share"] < 1
+    assert {"wall_s", "env_steps", "reached"} <= set(result["trot"])
+    assert result["nightly"]["clips"] == 2
+    assert {"survived", "tracked"} <= set(result["nightly"])
