@@ -7,6 +7,7 @@
       metrics.csv          one row per policy iteration (pandas.read_csv)
       checkpoints/iter_000050/  model.zip (policy + optimizer), obs_norm.npz, state.json
       eval/                per-clip and per-type evaluation tables (CSV)
+      eval/training/       per-clip results of every evaluation during training (AMS's)
       recordings/          Rerun recordings of evaluation rollouts
       status.json          running | finished, last iteration
 

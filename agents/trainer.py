@@ -24,7 +24,7 @@ from quadmimic.agents.config import TrainConfig
 from quadmimic.agents.evaluate import ClipEvaluator
 from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of, wrap_env
 from quadmimic.agents.progress import Progress
-from quadmimic.agents.run_dir import MetricsTable, RunDirectory, RunError
+from quadmimic.agents.run_dir import MetricsTable, RunDirectory, RunError, write_atomic
 from quadmimic.agents.samplers import make_sampler
 from quadmimic.envs.registry import make
 from quadmimic.envs.task import REWARD_TERMS
@@ -105,6 +105,11 @@ def train(
     def evaluate(iteration: int) -> dict[str, float]:
         result = evaluator.run(policy())
         sampler.update_from_evaluation(result.survived, iteration)
+        # Each clip's history: one per-clip table per evaluation (rewritten if re-reached).
+        write_atomic(
+            run.eval_dir / "training" / f"iter_{iteration:06d}.csv",
+            result.per_clip.to_csv(index=False),
+        )
         return result.summary()
 
     def checkpoint_at(iteration: int) -> None:

@@ -90,3 +90,10 @@ def test_perf_learn_json_has_the_documented_keys(tmp_path, capsys):
     assert {"wall_s", "env_steps", "reached"} <= set(result["trot"])
     assert result["nightly"]["clips"] == 2
     assert {"survived", "tracked"} <= set(result["nightly"])
+
+
+def test_eval_records_the_chosen_clip(trained, capsys):
+    assert main(["eval", str(trained), "--record", "trot_0.5mps"]) == 0
+    out = capsys.readouterr().out
+    recordings = list((trained / "recordings").rglob("trot_0.5mps.rrd"))
+    assert len(recordings) == 1 and str(recordings[0]) in out
