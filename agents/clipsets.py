@@ -19,7 +19,19 @@ BUILTIN_SETS: dict[str, Callable[[], list[MotionClip]]] = {
 
 def load_clips(spec: str) -> MotionLibrary:
     """The clip set ``spec``: a built-in set, a dataset name (built on first use), a directory
-    of ``.npz`` clips or one clip file."""
+    of ``.npz`` clips or one clip file; ``SET:sel1,sel2`` keeps the clips whose motion type or
+    name is listed, in the set's order (``validation:star``, ``paper:jump``)."""
+    base, sep, selector = spec.partition(":")
+    if sep and not Path(spec).exists():
+        library = load_clips(base)
+        wanted = [s.strip() for s in selector.split(",") if s.strip()]
+        chosen = [c for c in library.clips if c.motion_type in wanted or c.name in wanted]
+        if not chosen:
+            raise ValueError(
+                f"no clip of {base!r} matches {selector!r} "
+                f"(types: {sorted(set(library.motion_types))})"
+            )
+        return MotionLibrary(chosen, robot=library.robot)
     if spec in BUILTIN_SETS:
         return MotionLibrary(BUILTIN_SETS[spec]())
     from quadmimic.envs.motion import datasets

@@ -1,16 +1,19 @@
 """``bench eval``: evaluate a run's checkpoint on any clip set, friction and backend.
 
 Results go to ``RUN/eval/<tag>.csv`` (per clip) and ``<tag>_by_type.csv``; recordings of the
-chosen clips to ``RUN/recordings/<tag>/<clip>.rrd``. A policy trained on one backend is
+chosen clips to ``RUN/recordings/<tag>/<clip>.rrd`` with the rollout's arrays beside them
+(``<clip>.npz``: time, base pose, joints, contacts, reward terms, errors). A policy trained on one backend is
 evaluated on another by passing ``backend`` (the task, and so the observation, is the same).
 """
 
 from __future__ import annotations
 
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
@@ -33,8 +36,9 @@ def evaluate_run(
     clips: str | None = None,
     friction: float | None = None,
     backend: str | None = None,
-    record: tuple[str, ...] | list[str] = (),
+    record: tuple[str, ...] | list[str] = (),  # clip names or motion types (first clip)
     tag: str | None = None,
+    record_first: int = 0,
 ) -> EvalRunResult:
     config = run.load_config()
     ckpt = load_checkpoint(run, checkpoint)
@@ -42,10 +46,8 @@ def evaluate_run(
     backend = backend or config.backend
     motions = load_clips(clips)
     names = list(motions.names)
-    missing = [name for name in record if name not in names]
-    if missing:
-        raise RunError(f"clips to record not in {clips!r}: {missing} (have e.g. {names[:5]})")
-    record_ids = [names.index(name) for name in record]
+    record_ids = [_clip_index(motions, clips, item) for item in record]
+    record_ids += [i for i in range(min(record_first, len(motions))) if i not in record_ids]
     if tag is None:
         mu = config.task.sim.friction if friction is None else friction
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-iter{ckpt.iteration}"
@@ -74,6 +76,23 @@ def evaluate_run(
 
         for clip_id in record_ids:
             path = run.recordings / tag / f"{names[clip_id]}.rrd"
-            write_rollout_recording(path, result.rollouts[clip_id], motions, clip_id)
+            rollout = result.rollouts[clip_id]
+            write_rollout_recording(path, rollout, motions, clip_id)
+            # The same rollout as arrays, for plots (reports read these, not the .rrd).
+            buffer = io.BytesIO()
+            np.savez(buffer, **{k.replace("/", "__"): v for k, v in rollout.arrays().items()})
+            write_atomic(path.with_suffix(".npz"), buffer.getvalue())
             recordings.append(path)
     return EvalRunResult(tag, result.per_clip, by_type, recordings)
+
+
+def _clip_index(motions, clips: str, item: str) -> int:
+    """A clip by name, or the first clip of a motion type."""
+    if item in motions.names:
+        return motions.names.index(item)
+    if item in motions.motion_types:
+        return motions.motion_types.index(item)
+    raise RunError(
+        f"clip to record {item!r} is neither a clip name nor a motion type of {clips!r} "
+        f"(have e.g. {list(motions.names[:5])})"
+    )

@@ -28,7 +28,11 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
 )
 
 # Modules with ``register(subparsers, perf_subparsers)`` and optionally ``USER_ERRORS``.
-COMMAND_MODULES = ("quadmimic.benchmark.motions_cli", "quadmimic.benchmark.train_cli")
+COMMAND_MODULES = (
+    "quadmimic.benchmark.motions_cli",
+    "quadmimic.benchmark.train_cli",
+    "quadmimic.benchmark.experiments_cli",
+)
 
 
 def add_override_option(parser: argparse.ArgumentParser) -> None:

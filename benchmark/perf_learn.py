@@ -2,7 +2,7 @@
 
 - ``speed``: end-to-end training env steps/s with the project's PPO settings and the share of
   wall time in the learner (``model.train``), beside SB3's default PPO update (10 epochs of 64)
-  on the same env, interleaved, medians over iterations.
+  on the same env, and with 2 torch threads instead of 1; medians over iterations.
 - ``trot``: one 0.5 m/s trot clip; wall time and env steps until the deterministic policy
   survives the full 10 s from t = 0 with a mean CoM error under 0.1 m (checked every 10
   iterations). Target: 15 min and 3 M env steps.
@@ -18,6 +18,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from quadmimic.agents.config import train_config
 from quadmimic.agents.eval_run import evaluate_run
 from quadmimic.agents.trainer import train
@@ -30,7 +32,12 @@ SB3_DEFAULT_UPDATE = {"ppo.n_epochs": 10, "ppo.batch_size": 64}
 
 def _speed(out: Path, iterations: int) -> dict[str, Any]:
     results = {}
-    for label, overrides in (("ours", {}), ("sb3_default_update", SB3_DEFAULT_UPDATE)):
+    variants = (
+        ("ours", {}),
+        ("sb3_default_update", SB3_DEFAULT_UPDATE),
+        ("two_torch_threads", {"torch_threads": 2}),
+    )
+    for label, overrides in variants:
         config = train_config(
             {"clips": "trot", "iterations": iterations, "checkpoint_every": 10_000},
             {"sampler.name": "uniform", "eval.interval": 10_000, **overrides},
@@ -44,6 +51,7 @@ def _speed(out: Path, iterations: int) -> dict[str, Any]:
             "learner_us_per_step": float(statistics.median(per_step_update)),
         }
     ours, default = results["ours"], results["sb3_default_update"]
+    torch.set_num_threads(1)
     return {
         "train_steps_per_s": ours["steps_per_s"],
         "learner_share": ours["learner_share"],
@@ -51,6 +59,7 @@ def _speed(out: Path, iterations: int) -> dict[str, Any]:
         "sb3_default_update": default,
         "learner_speedup_vs_sb3_default": default["learner_us_per_step"]
         / ours["learner_us_per_step"],
+        "two_torch_threads": results["two_torch_threads"],
     }
 
 
@@ -149,6 +158,8 @@ def render(result: dict[str, Any]) -> str:
             f"SB3 default update (10 epochs × 64): {d['steps_per_s']:,.0f} steps/s, learner "
             f"{100 * d['learner_share']:.0f} % ({d['learner_us_per_step']:.0f} µs/step); ours is "
             f"×{result['learner_speedup_vs_sb3_default']:.1f} faster per step",
+            f"torch threads 2 instead of 1: learner "
+            f"{result['two_torch_threads']['learner_us_per_step']:.0f} µs/step",
         ]
     if "trot" in result:
         t = result["trot"]

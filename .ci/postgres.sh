@@ -1,0 +1,16 @@
+#!/usr/bin/env bash
+# Start a throwaway PostgreSQL 15 server on 127.0.0.1:$PGPORT for the registry tests and print
+# the storage URL. Installs the Debian packages when the server binaries are missing.
+set -euo pipefail
+PGPORT=${PGPORT:-55432}
+PGBIN=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1 || true)
+if [ -z "$PGBIN" ] || [ ! -x "$PGBIN/initdb" ]; then
+  apt-get update -qq >/dev/null && apt-get install -y -qq postgresql >/dev/null
+  PGBIN=$(ls -d /usr/lib/postgresql/*/bin | sort -V | tail -1)
+fi
+DATA=$(mktemp -d /tmp/quadmimic_pg.XXXXXX)
+chown postgres "$DATA"
+runuser -u postgres -- "$PGBIN/initdb" -D "$DATA" -A trust -U postgres >/dev/null
+runuser -u postgres -- "$PGBIN/pg_ctl" -D "$DATA" -l "$DATA/log" -w \
+  -o "-c listen_addresses=127.0.0.1 -p $PGPORT -k $DATA" start >/dev/null
+echo "postgresql+psycopg://postgres@127.0.0.1:$PGPORT/postgres"

@@ -1,0 +1,110 @@
+"""``bench list``, ``bench run``, ``bench worker`` and ``bench report``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from quadmimic.envs.config import ConfigError
+
+USER_ERRORS = ()
+
+
+def _frictions(text: str | None) -> tuple[float, ...] | None:
+    if not text:
+        return None
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError as exc:
+        raise ConfigError(f"--frictions must be numbers separated by commas, got {text!r}") from exc
+    if not values or any(not 0 < v <= 10 for v in values):
+        raise ConfigError(f"--frictions must be in (0, 10], got {text!r}")
+    return values
+
+
+def _request(args: argparse.Namespace):
+    from quadmimic.experiments.runner import RunRequest
+
+    return RunRequest(
+        experiment=args.experiment,
+        preset=args.preset,
+        seeds=args.seeds,
+        backend=args.backend,
+        workers=getattr(args, "workers", 1),
+        storage=args.storage,
+        frictions=_frictions(args.frictions),
+        heartbeat_s=args.heartbeat,
+    )
+
+
+def _list(args: argparse.Namespace) -> int:
+    from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS
+
+    for e in EXPERIMENTS.values():
+        print(f"{e.name:15s} {e.title}")
+        print(f"{'':15s}   variants: {', '.join(v.name for v in e.variants)}")
+        print(f"{'':15s}   paper: {e.paper_claim}")
+    print(f"{'all':15s} every experiment above (shared runs trained once)")
+    print("\npresets:")
+    for p in PRESETS.values():
+        print(f"  {p.name:8s} {p.iterations:>6} iterations, {p.seeds} seed(s): {p.description}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from quadmimic.experiments.runner import run
+
+    result = run(_request(args))
+    print(json.dumps(result, indent=None if args.json else 2))
+    return 0 if result["state"]["fail"] == 0 or result["state"]["cells_done"] else 1
+
+
+def _worker(args: argparse.Namespace) -> int:
+    from quadmimic.experiments.runner import prepare
+    from quadmimic.experiments.worker import main_log, work
+
+    _, study = prepare(_request(args))
+    done = work(study, log=main_log)
+    main_log(f"worker finished: {done}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from quadmimic.reports.report import build_report
+
+    path = build_report(args.experiments or ["all"], out_dir=args.out, preset_name=args.preset)
+    print(f"report: {path}")
+    return 0
+
+
+def _grid_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("experiment", help="experiment name (bench list) or all")
+    parser.add_argument("--preset", default="smoke", help="smoke | nightly | paper")
+    parser.add_argument("--seeds", type=int, help="seeds per variant (default: the preset's)")
+    parser.add_argument("--backend", default="mujoco", help="physics backend for training")
+    parser.add_argument("--storage", help="optuna storage URL (default: SQLite in the data dir)")
+    parser.add_argument("--frictions", help="friction_sweep grid, e.g. 0.2,0.3,0.5,0.8,1.5")
+    parser.add_argument(
+        "--heartbeat", type=int, default=20, help="seconds between worker heartbeats"
+    )
+
+
+def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersAction) -> None:
+    ls = sub.add_parser("list", help="experiments and presets")
+    ls.set_defaults(func=_list)
+
+    run = sub.add_parser("run", help="run an experiment's grid (train, evaluate, reuse)")
+    _grid_options(run)
+    run.add_argument("--workers", type=int, default=1, help="local worker processes")
+    run.add_argument("--json", action="store_true")
+    run.set_defaults(func=_run)
+
+    worker = sub.add_parser("worker", help="work off cells of a grid shared through --storage")
+    _grid_options(worker)
+    worker.set_defaults(func=_worker)
+
+    report = sub.add_parser("report", help="markdown + PNG report from stored results")
+    report.add_argument("experiments", nargs="*", help="experiments (default: all with results)")
+    report.add_argument("-o", "--out", help="output directory (default: DATA/reports)")
+    report.add_argument("--preset", help="preset whose runs to report (default: the largest found)")
+    report.set_defaults(func=_report)

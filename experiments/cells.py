@@ -1,0 +1,188 @@
+"""Cells: one training run (content-addressed by its config) and the evaluations asked of it.
+
+``expand`` turns experiments × preset × seeds into cells, merging those whose training config
+is the same (``friction_sweep`` and ``action_prior`` share their two runs). ``run_cell``
+trains (or resumes, or reuses a finished run) and then runs every evaluation not yet on disk.
+Both are idempotent: running a cell twice does no work the second time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from quadmimic.agents.config import TrainConfig, config_hash, train_config
+from quadmimic.agents.eval_run import evaluate_run
+from quadmimic.agents.run_dir import RunDirectory
+from quadmimic.agents.trainer import train
+from quadmimic.envs.backends import available_backends
+from quadmimic.envs.config import to_dict
+from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
+from quadmimic.experiments.spec import Experiment, Preset
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    evaluation: str
+    clips: str
+    friction: float | None
+    backend: str
+    checkpoint_fraction: float
+    record: int = 0  # the first clips of the set to record
+
+    def tag(self, iteration: int) -> str:
+        mu = "train" if self.friction is None else f"{self.friction:g}"
+        return f"{self.evaluation}-{self.backend}-mu{mu}-iter{iteration}"
+
+
+@dataclass(frozen=True)
+class Cell:
+    key: str  # the training config's hash: the run directory's name
+    config: TrainConfig
+    seed: int
+    labels: tuple[tuple[str, str], ...]  # (experiment, variant) pairs this run serves
+    evals: tuple[EvalJob, ...]
+
+    def to_json(self) -> str:
+        return json.dumps(
+            {
+                "key": self.key,
+                "config": to_dict(self.config),
+                "seed": self.seed,
+                "labels": [list(x) for x in self.labels],
+                "evals": [asdict(e) for e in self.evals],
+            },
+            sort_keys=True,
+        )
+
+    @classmethod
+    def from_json(cls, text: str) -> Cell:
+        data = json.loads(text)
+        config = train_config(data["config"])
+        evals = tuple(EvalJob(**e) for e in data["evals"])
+        if config_hash(config) != data["key"]:
+            raise ValueError(f"cell {data['key']}: its config hashes differently here")
+        return cls(data["key"], config, data["seed"], tuple(map(tuple, data["labels"])), evals)
+
+
+def variant_config(
+    experiment: Experiment, variant_name: str, preset_: Preset, seed: int, backend: str
+) -> TrainConfig:
+    variant = next(v for v in experiment.variants if v.name == variant_name)
+    data = {"clips": preset_.clip_set("train"), "iterations": preset_.iterations}
+    overrides = {**dict(preset_.overrides), **dict(variant.overrides)}
+    overrides.update({"seed": seed, "backend": backend})
+    return train_config(data, overrides)
+
+
+def expand(
+    name: str,
+    preset_name: str,
+    seeds: int | None = None,
+    backend: str = "mujoco",
+    frictions: tuple[float, ...] | None = None,
+) -> list[Cell]:
+    """The cells of experiment ``name`` (or ``all``) under a preset, merged by config."""
+    p = preset(preset_name)
+    seeds = seeds or p.seeds
+    installed = [b for b, ok in available_backends().items() if ok]
+    merged: dict[str, dict[str, Any]] = {}
+    for exp_name in experiment_names(name):
+        experiment = EXPERIMENTS[exp_name]
+        train_backends = [backend if b == "default" else b for b in experiment.train_backends]
+        for train_backend in train_backends:
+            for variant in experiment.variants:
+                for seed in range(seeds):
+                    config = variant_config(experiment, variant.name, p, seed, train_backend)
+                    key = config_hash(config)
+                    entry = merged.setdefault(
+                        key, {"config": config, "seed": seed, "labels": [], "evals": []}
+                    )
+                    label = (exp_name, variant.name)
+                    if label not in entry["labels"]:
+                        entry["labels"].append(label)
+                    for evaluation in experiment.evaluations:
+                        eval_frictions = evaluation.frictions
+                        if frictions and any(f is not None for f in eval_frictions):
+                            eval_frictions = tuple(frictions)
+                        for backend_name in _eval_backends(
+                            evaluation.backends, train_backend, installed
+                        ):
+                            for friction in eval_frictions:
+                                for fraction in evaluation.checkpoints:
+                                    job = EvalJob(
+                                        evaluation.name,
+                                        p.clip_set(evaluation.clips),
+                                        friction,
+                                        backend_name,
+                                        fraction,
+                                        evaluation.record,
+                                    )
+                                    if job not in entry["evals"]:
+                                        entry["evals"].append(job)
+    return [
+        Cell(key, e["config"], e["seed"], tuple(e["labels"]), tuple(e["evals"]))
+        for key, e in merged.items()
+    ]
+
+
+def _eval_backends(spec: tuple[str, ...], train_backend: str, installed: list[str]) -> list[str]:
+    out: list[str] = []
+    for item in spec:
+        names = [train_backend] if item == "train" else installed if item == "all" else [item]
+        out += [n for n in names if n not in out]
+    return out
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """One process at a time per run directory (two studies may share a run)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def checkpoint_for(run: RunDirectory, fraction: float, iterations: int) -> int:
+    """The latest checkpoint at or before ``fraction`` of the budget (the first if none)."""
+    available = run.list_checkpoints()
+    target = fraction * iterations
+    before = [c for c in available if c <= target + 1e-9]
+    return before[-1] if before else available[0]
+
+
+def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict[str, Any]:
+    """Train (resume / reuse) and evaluate one cell; returns what was done and the results."""
+    run_path = runs_root / cell.key
+    run = RunDirectory(run_path)
+    done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
+    with _locked(runs_root / ".locks" / f"{cell.key}.lock"):
+        if run.status().get("state") != "finished":
+            train(cell.config, run_path, resume=run.exists(), progress=progress)
+            done["trained"] = True
+        for job in cell.evals:
+            iteration = checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations)
+            tag = job.tag(iteration)
+            if (run.eval_dir / f"{tag}.json").exists():
+                continue
+            evaluate_run(
+                run,
+                checkpoint=iteration,
+                clips=job.clips,
+                friction=job.friction,
+                backend=job.backend,
+                record_first=job.record,
+                tag=tag,
+            )
+            done["evaluated"].append(tag)
+    final = run.eval_dir / "final.json"
+    if final.exists():
+        done["final"] = json.loads(final.read_text())
+    return done

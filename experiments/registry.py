@@ -1,0 +1,117 @@
+"""The run registry on an optuna storage: each cell is a trial of a study (one per grid).
+
+optuna gives what a home-made queue would get wrong: an atomic claim of a waiting trial
+(``WAITING → RUNNING`` in one guarded update), heartbeats, and a retry of the trials whose
+worker died (``fail_stale_trials`` + ``RetryHeartbeatStaleTrialCallback``). The default storage is a
+SQLite file in the data directory; ``--storage postgresql+psycopg://…`` lets workers on many
+machines share one grid. The study is created (with its tables) before any worker starts,
+because two processes creating a fresh SQLite schema at once race.
+"""
+
+from __future__ import annotations
+
+import threading
+import warnings
+from collections.abc import Iterable
+from pathlib import Path
+
+import optuna
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.trial import TrialState
+
+from quadmimic.assets import data_home
+from quadmimic.experiments.cells import Cell
+
+CELL_ATTR = "cell"
+KEY_ATTR = "cell_key"
+DEFAULT_HEARTBEAT_S = 20
+MAX_RETRIES = 3
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+# Heartbeats and their retry callback are marked experimental; they are what we rely on.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+def default_storage_url() -> str:
+    return f"sqlite:///{Path(data_home()) / 'registry.db'}"
+
+
+def open_storage(
+    url: str | None = None, heartbeat_s: int = DEFAULT_HEARTBEAT_S, grace_s: int | None = None
+) -> RDBStorage:
+    """The registry storage; every process of one grid must use the same heartbeat."""
+    url = url or default_storage_url()
+    engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
+    return RDBStorage(
+        url,
+        engine_kwargs=engine_kwargs,
+        heartbeat_interval=heartbeat_s,
+        grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
+        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
+    )
+
+
+def grid_name(experiment: str, preset: str, seeds: int, backend: str, frictions=None) -> str:
+    name = f"quadmimic/{experiment}/{preset}/seeds{seeds}/{backend}"
+    return name + (f"/mu{'_'.join(f'{f:g}' for f in frictions)}" if frictions else "")
+
+
+def create_grid(storage: RDBStorage, name: str, cells: Iterable[Cell]) -> optuna.Study:
+    """The study ``name`` with one waiting trial per cell not already waiting, running or done."""
+    study = optuna.create_study(
+        study_name=name, storage=storage, load_if_exists=True, direction="maximize"
+    )
+    live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
+    present = {t.user_attrs.get(KEY_ATTR) for t in study.get_trials(deepcopy=False, states=live)}
+    for cell in cells:
+        if cell.key not in present:
+            study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
+    return study
+
+
+def claim(study: optuna.Study) -> optuna.Trial | None:
+    """Atomically take one waiting trial (the same guarded update ``Study.ask`` uses)."""
+    storage = study._storage
+    for frozen in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        try:
+            if storage.set_trial_state_values(frozen._trial_id, state=TrialState.RUNNING):
+                storage.record_heartbeat(frozen._trial_id)
+                return optuna.Trial(study, frozen._trial_id)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue
+    return None
+
+
+class Heartbeat:
+    """Records a trial's heartbeat every interval until stopped (a dead worker stops too)."""
+
+    def __init__(self, storage: RDBStorage, trial_id: int):
+        self.storage, self.trial_id = storage, trial_id
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+
+    def _beat(self) -> None:
+        interval = self.storage.get_heartbeat_interval() or DEFAULT_HEARTBEAT_S
+        while not self._stop.wait(interval):
+            self.storage.record_heartbeat(self.trial_id)
+
+    def __enter__(self) -> Heartbeat:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def grid_state(study: optuna.Study) -> dict[str, int]:
+    """Trials per state, and cells (distinct keys) done."""
+    trials = study.get_trials(deepcopy=False)
+    counts = {state.name.lower(): 0 for state in TrialState}
+    for t in trials:
+        counts[t.state.name.lower()] += 1
+    counts["cells_done"] = len(
+        {t.user_attrs.get(KEY_ATTR) for t in trials if t.state == TrialState.COMPLETE}
+    )
+    counts["cells"] = len({t.user_attrs.get(KEY_ATTR) for t in trials})
+    return counts

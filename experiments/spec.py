@@ -1,0 +1,106 @@
+"""Experiments as data: variants × seeds × a preset's budget × evaluations.
+
+An :class:`Experiment` names the training variants it compares (dotted overrides of the
+baseline :class:`~quadmimic.agents.config.TrainConfig`) and the evaluations it needs. A
+:class:`Preset` fixes the budget and which clip set plays each role (``train``,
+``validation``, ``star``, ``multi_jump``). Expanding an experiment under a preset gives cells,
+one per (variant, seed); a cell's training run is addressed by its config's hash, so two
+experiments that ask for the same training share one run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from quadmimic.envs.config import ConfigError
+
+CLIP_ROLES = ("train", "validation", "star", "multi_jump")
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ConfigError(message)
+
+
+def _frozen_items(mapping: Mapping[str, Any] | tuple) -> tuple[tuple[str, Any], ...]:
+    items = mapping.items() if isinstance(mapping, Mapping) else mapping
+    return tuple(sorted((str(k), v) for k, v in items))
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One training setting: a name, a legend label and overrides of the baseline."""
+
+    name: str
+    label: str
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "overrides", _frozen_items(self.overrides))
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Evaluate each cell's policy on a clip role, at frictions, on backends, at checkpoints.
+
+    ``frictions``: None is the training friction. ``backends``: ``"train"`` is the backend
+    the cell trained on; ``"all"`` every available one. ``checkpoints``: fractions of the
+    training budget (1.0 = the final policy); the nearest checkpoint at or before each is used.
+    ``record``: how many clips of the role (the first ones) to record to Rerun.
+    """
+
+    name: str
+    clips: str = "train"
+    frictions: tuple[float | None, ...] = (None,)
+    backends: tuple[str, ...] = ("train",)
+    checkpoints: tuple[float, ...] = (1.0,)
+    record: int = 0
+
+    def __post_init__(self) -> None:
+        _require(self.record >= 0, f"evaluation {self.name}: record must be >= 0")
+        _require(self.clips in CLIP_ROLES, f"evaluation {self.name}: unknown role {self.clips!r}")
+        _require(
+            all(0.0 < c <= 1.0 for c in self.checkpoints),
+            f"evaluation {self.name}: checkpoints are fractions in (0, 1]",
+        )
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Budget and clip sets of a scale of run (smoke, nightly, paper)."""
+
+    name: str
+    description: str
+    clips: tuple[tuple[str, str], ...]  # role -> clip set
+    iterations: int
+    seeds: int = 1
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "clips", _frozen_items(self.clips))
+        object.__setattr__(self, "overrides", _frozen_items(self.overrides))
+        roles = dict(self.clips)
+        missing = [r for r in CLIP_ROLES if r not in roles]
+        _require(not missing, f"preset {self.name}: no clip set for roles {missing}")
+        _require(self.iterations >= 1 and self.seeds >= 1, f"preset {self.name}: bad budget")
+
+    def clip_set(self, role: str) -> str:
+        return dict(self.clips)[role]
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    paper_claim: str
+    variants: tuple[Variant, ...]
+    evaluations: tuple[Evaluation, ...] = ()
+    train_backends: tuple[str, ...] = ("default",)  # "default": the --backend of bench run
+    figures: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        names = [v.name for v in self.variants]
+        _require(len(names) == len(set(names)), f"experiment {self.name}: duplicate variants")
+        _require(bool(self.variants), f"experiment {self.name}: no variants")

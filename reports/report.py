@@ -1,0 +1,410 @@
+"""``bench report``: a markdown report with PNG figures, from stored results alone.
+
+Each experiment's section puts the paper's claim beside what this suite measured ("paper:
+…; here: …"), with the preset, the number of seeds and 95 % t-intervals across seeds, both
+success metrics (survived: the paper's; tracked: survived with small errors) per motion type,
+and links to the Rerun recordings.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import pandas as pd
+
+from quadmimic.agents.clipsets import load_clips
+from quadmimic.agents.evaluate import summarize_by_type
+from quadmimic.agents.run_dir import RunError, write_atomic
+from quadmimic.assets import data_home
+from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS, experiment_names
+from quadmimic.reports import figures
+from quadmimic.reports.results import (
+    CellResult,
+    experiments_with_results,
+    format_ci,
+    load_cells,
+    mean_ci,
+    presets_with_results,
+)
+
+
+class Section:
+    """Collects one experiment's markdown; figure paths are written relative to the report."""
+
+    def __init__(self, name: str, preset: str, cells: list[CellResult], out: Path):
+        self.name, self.preset, self.cells, self.out = name, preset, cells, out
+        self.experiment = EXPERIMENTS[name]
+        self.lines: list[str] = []
+        self.labels = {v.name: v.label for v in self.experiment.variants}
+
+    def figure(self, path: Path, caption: str) -> None:
+        self.lines += [f"![{caption}]({os.path.relpath(path, self.out)})", f"*{caption}*", ""]
+
+    def link(self, path: Path) -> str:
+        return f"[{path.name}]({os.path.relpath(path, self.out)})"
+
+    def variants(self) -> dict[str, list[CellResult]]:
+        out: dict[str, list[CellResult]] = {}
+        for c in self.cells:
+            out.setdefault(c.variant, []).append(c)
+        return out
+
+    def header(self, here: str) -> list[str]:
+        seeds = sorted({c.seed for c in self.cells})
+        runs = ", ".join(sorted({c.cell.key for c in self.cells}))
+        unfinished = [c.cell.key for c in self.cells if not c.finished]
+        preset = PRESETS[self.preset]
+        out = [
+            f"## {self.name}: {self.experiment.title}",
+            "",
+            f"- **paper:** {self.experiment.paper_claim}",
+            f"- **here:** {here}",
+            f"- preset `{self.preset}` ({preset.iterations} iterations, training clips "
+            f"`{preset.clip_set('train')}`), {len(seeds)} seed(s) per variant"
+            + ("" if len(seeds) > 1 else " (no interval with one seed)")
+            + f"; runs: {runs}",
+        ]
+        if unfinished:
+            out.append(f"- **unfinished runs** (partial results): {', '.join(unfinished)}")
+        return [*out, ""]
+
+
+def _final_train(c: CellResult) -> pd.DataFrame | None:
+    jobs = c.jobs("train")
+    matching = [j for j in jobs if j.backend == c.backend] or jobs
+    for job in matching:
+        df = c.evaluation(job)
+        if df is not None:
+            return df
+    return c.evals.get("final")
+
+
+def _rate_ci(cells: list[CellResult], column: str, frame=_final_train) -> tuple[float, float]:
+    values = []
+    for c in cells:
+        df = frame(c)
+        if df is not None and len(df):
+            values.append(float(df[column].mean()))
+    return mean_ci(values)
+
+
+def _type_table(section: Section) -> list[str]:
+    """Survived / tracked per motion type and variant (mean across seeds)."""
+    rows = []
+    for variant, group in section.variants().items():
+        tables = [summarize_by_type(df) for c in group if (df := _final_train(c)) is not None]
+        if not tables:
+            continue
+        stacked = pd.concat(tables).groupby(level=0).mean(numeric_only=True)
+        for motion_type, row in stacked.iterrows():
+            rows.append(
+                f"| {section.labels.get(variant, variant)} | {motion_type} | {row['clips']:.0f} | "
+                f"{100 * row['survived_rate']:.0f} % | {100 * row['tracked_rate']:.0f} % | "
+                f"{row['com_error_mean']:.3f} |"
+            )
+    if not rows:
+        return ["(no final evaluation stored yet)", ""]
+    return [
+        "| variant | motion type | clips | survived | tracked | mean CoM error (m) |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def _success_sentence(section: Section) -> str:
+    parts = []
+    for variant, group in section.variants().items():
+        survived = _rate_ci(group, "survived")
+        tracked = _rate_ci(group, "tracked")
+        parts.append(
+            f"{section.labels.get(variant, variant)}: survived "
+            f"{format_ci(100 * survived[0], 100 * survived[1], '{:.0f}')} %, tracked "
+            f"{format_ci(100 * tracked[0], 100 * tracked[1], '{:.0f}')} %"
+        )
+    return "; ".join(parts) + " of the training clips"
+
+
+def _training_figure(section: Section, figures_dir: Path) -> None:
+    path = figures.training_curves(
+        section.cells,
+        section.labels,
+        figures_dir / f"{section.name}_training.png",
+        section.experiment.title,
+    )
+    section.figure(path, "average episodic reward (top) and failed clips at each evaluation")
+
+
+def _obs_window(section: Section, figures_dir: Path) -> str:
+    _training_figure(section, figures_dir)
+    panels, errors = [], {}
+    motions = None
+    for fraction in (0.1, 1.0):
+        curves = []
+        for variant, group in section.variants().items():
+            c = group[0]
+            job = next((j for j in c.jobs("multi_jump") if j.checkpoint_fraction == fraction), None)
+            rollout = c.rollout(job) if job else None
+            if rollout is None:
+                continue
+            motions = motions or load_clips(job.clips)
+            curves.append((section.labels.get(variant, variant), rollout))
+            df = c.evaluation(job)
+            errors[(fraction, variant)] = (
+                float(df["com_error_mean"].iloc[0]),
+                float(df["end_time_s"].iloc[0]),
+            )
+            section.lines.append(
+                f"- recording ({variant}, {int(fraction * 100)} % of training): "
+                f"{section.link(rollout['recording'])}"
+            )
+        if curves:
+            iteration = c.job_tag(job).rsplit("iter", 1)[-1]
+            panels.append((f"checkpoint at iteration {iteration}", curves))
+    section.lines.append("")
+    if panels:
+        path = figures.com_height(panels, motions, figures_dir / "obs_window_com_height.png")
+        section.figure(path, "CoM height on a jump clip: reference (dotted) vs each policy")
+    if not errors:
+        return "no jump-clip evaluation stored yet"
+    return (
+        "; ".join(
+            f"{section.labels.get(v, v).split(':')[0]} at {int(f * 100)} % of training: mean CoM "
+            f"error {e:.3f} m, episode ended at {t:.1f} s"
+            for (f, v), (e, t) in sorted(errors.items())
+        )
+        + " (jump clip)"
+    )
+
+
+def _action_prior(section: Section, figures_dir: Path) -> str:
+    _training_figure(section, figures_dir)
+    return _success_sentence(section) + " at the training friction"
+
+
+def _friction_sweep(section: Section, figures_dir: Path) -> str:
+    curves, sentences, motions = [], [], None
+    rows = []
+    for i, (variant, group) in enumerate(section.variants().items()):
+        style = "-" if i == 0 else "--"
+        c = group[0]
+        for tag, meta in sorted(c.meta.items(), key=lambda kv: kv[1].get("friction", 0)):
+            if not tag.startswith("star-"):
+                continue
+            friction = float(meta["friction"])
+            df = c.evals[tag]
+            values = [
+                (
+                    float(g.evals[tag]["end_time_s"].iloc[0]),
+                    float(g.evals[tag]["com_error_mean"].iloc[0]),
+                )
+                for g in group
+                if tag in g.evals
+            ]
+            end = mean_ci([v[0] for v in values])
+            err = mean_ci([v[1] for v in values])
+            rows.append(
+                f"| {section.labels.get(variant, variant)} | {friction:g} | "
+                f"{format_ci(*end, '{:.1f}')} / {float(df['duration_s'].iloc[0]):.0f} s | "
+                f"{format_ci(*err, '{:.3f}')} | {df['survived'].mean():.0%} |"
+            )
+            sentences.append(
+                f"{variant} μ={friction:g}: ended {end[0]:.1f} s of "
+                f"{float(df['duration_s'].iloc[0]):.0f} s, CoM error {err[0]:.2f} m"
+            )
+            rollout_job = next((j for j in c.cell.evals if j.evaluation == "star"), None)
+            if rollout_job is not None:
+                motions = motions or load_clips(rollout_job.clips)
+            found = sorted((c.run.recordings / tag).glob("*.npz"))
+            if found:
+                import numpy as np
+
+                with np.load(found[0]) as data:
+                    rollout = {k.replace("__", "/"): data[k] for k in data.files}
+                rollout["clip"] = found[0].stem
+                curves.append(
+                    (section.labels.get(variant, variant).split(":")[0], friction, style, rollout)
+                )
+                section.lines.append(
+                    f"- recording ({variant}, μ={friction:g}): "
+                    f"{section.link(found[0].with_suffix('.rrd'))}"
+                )
+    section.lines.append("")
+    if curves and motions is not None:
+        path = figures.friction_tracking(curves, motions, figures_dir / "friction_sweep.png")
+        section.figure(path, "star trace: CoM error over time and path per friction (solid: ours)")
+    if rows:
+        section.lines += [
+            "| variant | friction | episode end (mean) | mean CoM error (m) | survived |",
+            "|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
+    star_set = PRESETS[section.preset].clip_set("star")
+    if not sentences:
+        return "no star-trace evaluation stored yet"
+    return f"on clip set `{star_set}`: " + "; ".join(sentences)
+
+
+def _ams(section: Section, figures_dir: Path) -> str:
+    _training_figure(section, figures_dir)
+    parts = []
+    for variant, group in section.variants().items():
+        last_failed, last_reward = [], []
+        for c in group:
+            if c.metrics is None:
+                continue
+            evals = c.metrics.dropna(subset=["eval/clips"])
+            if len(evals):
+                last_failed.append(
+                    float(evals["eval/clips"].iloc[-1] - evals["eval/survived"].iloc[-1])
+                )
+            tail = c.metrics["train/episode_reward_mean"].dropna().tail(10)
+            if len(tail):
+                last_reward.append(float(tail.mean()))
+        parts.append(
+            f"{variant}: {format_ci(*mean_ci(last_failed), '{:.1f}')} failed clips at the last "
+            f"evaluation, episodic reward {format_ci(*mean_ci(last_reward), '{:.1f}')}"
+        )
+    return "; ".join(parts)
+
+
+def _diverse(section: Section, figures_dir: Path) -> str:
+    group = section.cells
+    sentences = [_success_sentence(section)]
+    val = _rate_ci(
+        group, "survived", lambda c: next((c.evaluation(j) for j in c.jobs("validation")), None)
+    )
+    val_t = _rate_ci(
+        group, "tracked", lambda c: next((c.evaluation(j) for j in c.jobs("validation")), None)
+    )
+    if not math.isnan(val[0]):
+        sentences.append(
+            f"validation: survived {format_ci(100 * val[0], 100 * val[1], '{:.0f}')} % "
+            f"(paper ≈ 90 %), tracked {format_ci(100 * val_t[0], 100 * val_t[1], '{:.0f}')} %"
+        )
+    for c in group[:1]:
+        for job in c.jobs("star"):
+            df = c.evaluation(job)
+            if df is not None:
+                row = df.iloc[0]
+                outcome = "survived" if row["survived"] else "terminated early"
+                sentences.append(
+                    f"star trace: episode ended at {row['end_time_s']:.1f} of "
+                    f"{row['duration_s']:.0f} s ({outcome}), "
+                    f"mean CoM error {row['com_error_mean']:.2f} m"
+                )
+                rollout = c.rollout(job)
+                if rollout is not None:
+                    section.lines += [
+                        f"- star-trace recording: {section.link(rollout['recording'])}",
+                        "",
+                    ]
+        df = _final_train(c)
+        if df is not None:
+            path = figures.success_by_type(
+                summarize_by_type(df),
+                figures_dir / "diverse_by_type.png",
+                "training clips per motion type",
+            )
+            section.figure(path, "survived and tracked share of the training clips per motion type")
+    return "; ".join(sentences)
+
+
+def _sim2sim(section: Section, figures_dir: Path) -> str:
+    rows, parts = [], []
+    for c in section.cells:
+        for job in c.jobs("train"):
+            df = c.evaluation(job)
+            if df is None:
+                continue
+            rows.append(
+                f"| {c.backend} | {job.backend} | {df['survived'].mean():.0%} | "
+                f"{df['tracked'].mean():.0%} | {df['com_error_mean'].mean():.3f} |"
+            )
+            parts.append(f"{c.backend}→{job.backend} survived {df['survived'].mean():.0%}")
+    section.lines += [
+        "| trained on | evaluated on | survived | tracked | mean CoM error (m) |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+    return "; ".join(parts) if parts else "no cross-backend evaluation stored yet"
+
+
+BUILDERS: dict[str, Callable[[Section, Path], str]] = {
+    "obs_window": _obs_window,
+    "action_prior": _action_prior,
+    "friction_sweep": _friction_sweep,
+    "ams": _ams,
+    "diverse": _diverse,
+    "sim2sim": _sim2sim,
+}
+
+
+def _table_one(preset_name: str) -> list[str]:
+    try:
+        from quadmimic.envs.motion.datasets import table_one
+    except ImportError:
+        return []
+    train_set = PRESETS[preset_name].clip_set("train")
+    try:
+        table = table_one(train_set)
+    except Exception as exc:  # a missing dataset must not stop the report
+        return [f"(Table I unavailable: {exc})", ""]
+    columns = [str(c) for c in table.columns]
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += [
+        "| " + " | ".join(str(v) for v in row) + " |" for row in table.itertuples(index=False)
+    ]
+    return [f"## Table I: the clip set `{train_set}`", "", *lines, ""]
+
+
+def build_report(
+    experiments: list[str], out_dir: Path | str | None = None, preset_name: str | None = None
+) -> Path:
+    """Write ``report.md`` and ``figures/*.png`` to ``out_dir``; returns the markdown path."""
+    if experiments in ([], ["all"]):
+        names = experiments_with_results()
+    else:
+        names = [n for e in experiments for n in experiment_names(e)]
+    if not names:
+        raise RunError(
+            "no stored results to report; run e.g. `bench run friction_sweep --preset smoke` first"
+        )
+    out = Path(out_dir) if out_dir else Path(data_home()) / "reports"
+    figures_dir = out / "figures"
+    body: list[str] = []
+    presets_used = []
+    for name in names:
+        presets = [preset_name] if preset_name else presets_with_results(name)
+        cells = load_cells(name, presets[0]) if presets else []
+        if not cells:
+            body += [f"## {name}", "", f"no stored results (run `bench run {name}`)", ""]
+            continue
+        presets_used.append(presets[0])
+        section = Section(name, presets[0], cells, out)
+        here = BUILDERS[name](section, figures_dir)
+        missing = {v.name for v in section.experiment.variants} - {
+            c.variant for c in cells if c.finished
+        }
+        if missing:
+            here += f" (variants without a finished run: {', '.join(sorted(missing))})"
+        with_types = name not in ("sim2sim", "friction_sweep")
+        body += section.header(here) + _type_table(section) * with_types + section.lines
+    head = [
+        "# quadmimic report",
+        "",
+        "Generated by `bench report` from the stored runs (no training). *survived*: the clip "
+        "reached its end without early termination (the paper's success); *tracked*: survived "
+        "and mean CoM / orientation / feet errors under the evaluation thresholds.",
+        "",
+    ]
+    if presets_used:
+        head += _table_one(max(presets_used, key=list(PRESETS).index))
+    path = out / "report.md"
+    write_atomic(path, "\n".join(head + body) + "\n")
+    return path

@@ -1,0 +1,157 @@
+"""Stored results of an experiment, read back from the run directories (no training).
+
+The cells are recomputed from the experiment catalogue (pure config), so the report finds
+exactly the runs ``bench run`` wrote: ``runs/<config hash>/``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from quadmimic.agents.run_dir import RunDirectory
+from quadmimic.assets import runs_dir
+from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS
+from quadmimic.experiments.cells import Cell, EvalJob, checkpoint_for, expand
+
+MAX_SEEDS = 10
+# Two-sided 95 % Student t quantiles by degrees of freedom (no scipy dependency for 30 numbers).
+T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
+       2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+       2.060, 2.056, 2.052, 2.048, 2.045, 2.042]  # fmt: skip
+
+
+def mean_ci(values) -> tuple[float, float]:
+    """Mean and the half-width of its 95 % t-interval (nan half-width for one value)."""
+    x = np.asarray([v for v in values if v is not None and not math.isnan(v)], dtype=float)
+    if len(x) == 0:
+        return math.nan, math.nan
+    if len(x) == 1:
+        return float(x[0]), math.nan
+    t = T95[min(len(x) - 2, len(T95) - 1)]
+    return float(x.mean()), float(t * x.std(ddof=1) / math.sqrt(len(x)))
+
+
+def format_ci(mean: float, half: float, fmt: str = "{:.2f}") -> str:
+    if math.isnan(mean):
+        return "–"
+    return fmt.format(mean) + ("" if math.isnan(half) else f" ± {fmt.format(half)}")
+
+
+@dataclass
+class CellResult:
+    experiment: str
+    variant: str
+    seed: int
+    backend: str
+    cell: Cell
+    run: RunDirectory
+    metrics: pd.DataFrame | None
+    finished: bool
+    evals: dict[str, pd.DataFrame] = field(default_factory=dict)  # tag -> per clip
+    meta: dict[str, dict] = field(default_factory=dict)  # tag -> eval json
+
+    def jobs(self, evaluation: str) -> list[EvalJob]:
+        return [j for j in self.cell.evals if j.evaluation == evaluation]
+
+    def job_tag(self, job: EvalJob) -> str | None:
+        if not self.run.list_checkpoints():
+            return None
+        return job.tag(
+            checkpoint_for(self.run, job.checkpoint_fraction, self.cell.config.iterations)
+        )
+
+    def evaluation(self, job: EvalJob) -> pd.DataFrame | None:
+        tag = self.job_tag(job)
+        return self.evals.get(tag) if tag else None
+
+    def rollout(self, job: EvalJob) -> dict[str, np.ndarray] | None:
+        """The recorded rollout of the job's first recorded clip (arrays), if any."""
+        tag = self.job_tag(job)
+        if tag is None:
+            return None
+        found = sorted((self.run.recordings / tag).glob("*.npz"))
+        if not found:
+            return None
+        with np.load(found[0]) as data:
+            out = {k.replace("__", "/"): data[k] for k in data.files}
+        out["clip"] = found[0].stem
+        out["recording"] = found[0].with_suffix(".rrd")
+        return out
+
+
+def load_cells(experiment: str, preset_name: str, root: Path | None = None) -> list[CellResult]:
+    """Every stored cell of ``experiment`` under ``preset_name`` (any number of seeds)."""
+    root = Path(root or runs_dir())
+    out = []
+    for cell in expand(experiment, preset_name, seeds=MAX_SEEDS):
+        run = RunDirectory(root / cell.key)
+        if not run.exists():
+            continue
+        for exp_name, variant in cell.labels:
+            if exp_name != experiment:
+                continue
+            metrics = pd.read_csv(run.metrics_path) if run.metrics_path.exists() else None
+            result = CellResult(
+                experiment,
+                variant,
+                cell.seed,
+                cell.config.backend,
+                cell,
+                run,
+                metrics,
+                run.status().get("state") == "finished",
+            )
+            for path in sorted(run.eval_dir.glob("*.json")):
+                tag = path.stem
+                csv_path = run.eval_dir / f"{tag}.csv"
+                if csv_path.exists():
+                    result.evals[tag] = pd.read_csv(csv_path)
+                    result.meta[tag] = json.loads(path.read_text())
+            out.append(result)
+    return out
+
+
+def presets_with_results(
+    experiment: str, root: Path | None = None, complete: bool = False
+) -> list[str]:
+    """Presets for which ``experiment`` has a finished run (``complete``: for every variant),
+    largest first."""
+    found = []
+    for name in reversed(list(PRESETS)):
+        cells = load_cells(experiment, name, root)
+        if complete:
+            ok = _complete(experiment, name, root)
+        else:
+            ok = any(c.finished for c in cells)
+        if ok:
+            found.append(name)
+    return found
+
+
+def _complete(experiment: str, preset_name: str, root: Path | None) -> bool:
+    """Seed 0 of every cell trained and every evaluation the experiment asks for stored."""
+    root = Path(root or runs_dir())
+    for cell in expand(experiment, preset_name, seeds=1):
+        run = RunDirectory(root / cell.key)
+        if run.status().get("state") != "finished":
+            return False
+        for job in cell.evals:
+            iteration = checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations)
+            if not (run.eval_dir / f"{job.tag(iteration)}.json").exists():
+                return False
+    return True
+
+
+def experiments_with_results(root: Path | None = None) -> list[str]:
+    """Experiments whose every variant has a finished run under some preset.
+
+    A run shared with another experiment (the baseline is in most of them) does not make an
+    experiment appear on its own.
+    """
+    return [name for name in EXPERIMENTS if presets_with_results(name, root, complete=True)]

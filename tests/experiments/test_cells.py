@@ -1,0 +1,52 @@
+from __future__ import annotations
+
+import pytest
+
+from quadmimic.envs.config import ConfigError
+from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS
+from quadmimic.experiments.cells import Cell, expand
+
+
+def test_friction_sweep_reuses_the_action_prior_runs():
+    sweep = {c.key for c in expand("friction_sweep", "nightly")}
+    prior = {c.key for c in expand("action_prior", "nightly")}
+    assert sweep == prior and len(sweep) == 2
+
+
+def test_all_trains_each_distinct_config_once_and_merges_evaluations():
+    cells = expand("all", "nightly")
+    keys = [c.key for c in cells]
+    assert len(keys) == len(set(keys))
+    # ours (shared by six experiments), current frame, action prior, uniform, prioritized,
+    # and ours trained on PyBullet.
+    assert len(cells) == 6
+    ours = next(c for c in cells if ("diverse", "ours") in c.labels)
+    assert {e for e, _ in ours.labels} == set(EXPERIMENTS)
+    assert {j.evaluation for j in ours.evals} >= {"train", "multi_jump", "star", "validation"}
+
+
+def test_seeds_and_frictions_expand_the_grid():
+    cells = expand("friction_sweep", "smoke", seeds=3, frictions=(0.2, 0.4))
+    assert len(cells) == 6
+    assert sorted({c.seed for c in cells}) == [0, 1, 2]
+    assert {j.friction for c in cells for j in c.evals} == {0.2, 0.4}
+
+
+def test_preset_budget_and_clip_roles_reach_the_config():
+    (cell, *_) = expand("diverse", "smoke")
+    smoke = PRESETS["smoke"]
+    assert cell.config.iterations == smoke.iterations
+    assert cell.config.clips == smoke.clip_set("train")
+    assert cell.config.num_envs == 8
+
+
+def test_cell_json_round_trip():
+    for cell in expand("all", "smoke"):
+        assert Cell.from_json(cell.to_json()) == cell
+
+
+def test_unknown_names_are_config_errors():
+    with pytest.raises(ConfigError, match="known: obs_window"):
+        expand("fricton_sweep", "smoke")
+    with pytest.raises(ConfigError, match="unknown preset"):
+        expand("ams", "huge")

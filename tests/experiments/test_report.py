@@ -1,0 +1,67 @@
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from quadmimic.agents.run_dir import RunError
+from quadmimic.benchmark.cli import main
+from quadmimic.experiments.runner import RunRequest, run
+from quadmimic.reports.report import build_report
+
+
+@pytest.fixture(scope="module")
+def friction_sweep_smoke(tmp_path_factory):
+    import os
+
+    home = tmp_path_factory.mktemp("home")
+    old = os.environ.get("QUADMIMIC_HOME")
+    os.environ["QUADMIMIC_HOME"] = str(home)
+    try:
+        first = run(RunRequest("friction_sweep", "smoke"))
+        second = run(RunRequest("friction_sweep", "smoke"))
+        yield home, first, second
+    finally:
+        if old is None:
+            os.environ.pop("QUADMIMIC_HOME")
+        else:
+            os.environ["QUADMIMIC_HOME"] = old
+
+
+def test_second_run_reuses_the_trained_runs(friction_sweep_smoke):
+    _, first, second = friction_sweep_smoke
+    assert first["trained"] == 2 and first["state"]["cells_done"] == 2
+    assert second["trained"] == 0 and second["cells"] == 2
+
+
+def test_report_has_claims_figures_and_recordings(friction_sweep_smoke, monkeypatch):
+    home, _, _ = friction_sweep_smoke
+    monkeypatch.setenv("QUADMIMIC_HOME", str(home))
+    path = build_report(["friction_sweep"], out_dir=home / "report")
+    text = path.read_text()
+    assert "## friction_sweep" in text
+    assert "**paper:**" in text and "**here:**" in text
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", text)
+    assert figures
+    for figure in figures:
+        data = (path.parent / figure).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5_000
+    recordings = re.findall(r"\(([^)]+\.rrd)\)", text)
+    assert len(recordings) == 6  # two variants × three frictions
+    assert all((path.parent / r).exists() for r in recordings)
+    assert "| 0.3 |" in text and "| 1.5 |" in text
+
+
+def test_report_without_results_says_what_to_run(tmp_path, monkeypatch):
+    monkeypatch.setenv("QUADMIMIC_HOME", str(tmp_path))
+    with pytest.raises(RunError, match="bench run friction_sweep"):
+        build_report(["all"], out_dir=tmp_path / "r")
+
+
+def test_cli_list_and_errors(capsys):
+    assert main(["list"]) == 0
+    assert "friction_sweep" in capsys.readouterr().out
+    assert main(["run", "friction_swep"]) == 2
+    assert "unknown experiment" in capsys.readouterr().err
+    assert main(["run", "ams", "--preset", "huge"]) == 2
+    assert main(["run", "friction_sweep", "--frictions", "0.3,abc"]) == 2
