@@ -2,8 +2,9 @@
 
 Results go to ``RUN/eval/<tag>.csv`` (per clip) and ``<tag>_by_type.csv``; recordings of the
 chosen clips to ``RUN/recordings/<tag>/<clip>.rrd`` with the rollout's arrays beside them
-(``<clip>.npz``: time, base pose, joints, contacts, reward terms, errors). A policy trained on one backend is
-evaluated on another by passing ``backend`` (the task, and so the observation, is the same).
+(``<clip>.npz``: time, base pose, joints, contacts, reward terms, errors). A policy trained
+on one backend is evaluated on another by passing ``backend`` (the task, and so the
+observation, is the same).
 """
 
 from __future__ import annotations

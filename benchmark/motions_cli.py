@@ -1,10 +1,134 @@
-"""``bench motions …``: build, check, import, tabulate and show motion datasets (F2)."""
+"""``bench motions …``: build, check, tabulate and list motion datasets (F2).
+
+bench motions build NAME [--force]        generate a dataset (cached; resumes a killed build)
+bench motions check NAME|PATH... [--json] quality of every clip; exit 1 if any clip fails
+bench motions table [NAME|PATH] [--markdown]   Table I recounted from the clips on disk
+bench motions list                        the known datasets and whether they are built
+bench motions import / show               (quadmimic.benchmark.motions_import_cli)
+"""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import sys
+import time
+
+from quadmimic.benchmark import motions_import_cli
+from quadmimic.envs.motion.datasets import DatasetError
+
+USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, *motions_import_cli.USER_ERRORS)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from quadmimic.envs.motion import datasets
+
+    spec = datasets.get_spec(args.name)
+    before = datasets.dataset_status(spec.name, verify=True)
+    start = time.perf_counter()
+    last = [0.0]
+
+    def progress(done: int, total: int) -> None:
+        now = time.perf_counter()
+        if sys.stderr.isatty() and (now - last[0] > 0.5 or done == total):
+            last[0] = now
+            print(f"\r{spec.name}: {done}/{total} clips", end="", file=sys.stderr, flush=True)
+
+    root = datasets.build_dataset(spec.name, force=args.force, progress=progress)
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
+    seconds = time.perf_counter() - start
+    done = "up to date" if before == "built" and not args.force else "built"
+    print(f"{spec.name}: {done}, {spec.num_clips} clips in {root} ({seconds:.1f} s)")
+    return 0
+
+
+def _note_build(target: str) -> None:
+    """Say so on stderr when a dataset named on the command line must be built first."""
+    from quadmimic.envs.motion import datasets
+
+    if target in datasets.DATASETS and datasets.dataset_status(target) != "built":
+        print(f"bench motions: building dataset {target!r} first", file=sys.stderr)
+
+
+def _check(args: argparse.Namespace) -> int:
+    from quadmimic.envs.motion import datasets
+    from quadmimic.envs.motion.quality import check_clips, quality_table
+
+    results = []
+    for target in args.targets:
+        _note_build(target)
+        results.extend(check_clips(datasets.load_clips(target)))
+    failed = [r for r in results if not r.passed]
+    if args.json:
+        print(json.dumps([dataclasses.asdict(r) for r in results], indent=1))
+    else:
+        print(quality_table(results))
+    if failed:
+        names = ", ".join(r.name for r in failed)
+        print(
+            f"bench motions check: {len(failed)} of {len(results)} clips failed: {names}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def markdown_table(frame) -> str:
+    """A pandas DataFrame as a GitHub markdown table (no tabulate dependency)."""
+    header = [str(c) for c in frame.columns]
+    rows = [[str(v) for v in row] for row in frame.itertuples(index=False)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _table(args: argparse.Namespace) -> int:
+    from quadmimic.envs.motion import datasets
+
+    _note_build(args.name)
+    frame = datasets.table_one(args.name)
+    print(markdown_table(frame) if args.markdown else frame.to_string(index=False))
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    from quadmimic.envs.motion import datasets
+
+    print(f"{'name':<11} {'clips':>5} {'status':<8} {'seed':>6}  description")
+    for name, spec in datasets.DATASETS.items():
+        status = datasets.dataset_status(name)
+        print(f"{name:<11} {spec.num_clips:>5} {status:<8} {spec.seed:>6}  {spec.description}")
+    print(f"data directory: {datasets.motions_dir()}")
+    return 0
 
 
 def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersAction) -> None:
     motions = sub.add_parser("motions", help="motion datasets: build, check, import, table, show")
-    motions.add_subparsers(dest="motions_command", required=True)
+    msub = motions.add_subparsers(dest="motions_command", required=True)
+
+    build = msub.add_parser("build", help="generate a dataset into the data directory (cached)")
+    build.add_argument("name", help="dataset name: paper, validation, nightly, smoke")
+    build.add_argument("--force", action="store_true", help="regenerate every clip")
+    build.set_defaults(func=_build)
+
+    check = msub.add_parser("check", help="quality checks per clip; exit 1 if any clip fails")
+    check.add_argument(
+        "targets",
+        nargs="+",
+        metavar="NAME|PATH",
+        help="dataset names, clip files or directories of clips",
+    )
+    check.add_argument("--json", action="store_true", help="print one JSON list")
+    check.set_defaults(func=_check)
+
+    table = msub.add_parser("table", help="Table I (clips per motion type) from the data on disk")
+    table.add_argument("name", nargs="?", default="paper", metavar="NAME|PATH")
+    table.add_argument("--markdown", action="store_true")
+    table.set_defaults(func=_table)
+
+    listing = msub.add_parser("list", help="known datasets and whether they are built")
+    listing.set_defaults(func=_list)
+
+    motions_import_cli.register(msub)

@@ -124,11 +124,10 @@ def presets_with_results(
     largest first."""
     found = []
     for name in reversed(list(PRESETS)):
-        cells = load_cells(experiment, name, root)
         if complete:
             ok = _complete(experiment, name, root)
         else:
-            ok = any(c.finished for c in cells)
+            ok = any(c.finished for c in load_cells(experiment, name, root))
         if ok:
             found.append(name)
     return found
