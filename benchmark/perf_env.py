@@ -1,11 +1,15 @@
 """``bench perf env``: env control steps/s against the engine's raw stepping rate.
 
 One run measures, in interleaved rounds so machine noise hits all alike:
-- raw: ``mj_step`` of the same compiled model on one thread (the physical limit), expressed
-  as control steps/s = mj_steps/s ÷ substeps;
+- raw: the engine stepping the same robot on one core (the physical limit), expressed as
+  control steps/s = engine steps/s ÷ substeps. MuJoCo: ``mj_step`` of the compiled model.
+  PyBullet: ``stepSimulation`` of one robot in one client with the backend's settings, the PD
+  torque computed per substep as the backend does (``getJointStates``, PD in numpy,
+  ``setJointMotorControlArray``) but no contact query or divergence check;
 - the batched env at each N (random actions around the nominal pose, finished envs reset),
   with its ratio to raw and the share of its time spent inside the physics call;
-- the speed-up at the largest N from the second thread.
+- the speed-up at the largest N from the configured parallelism (MuJoCo: threads; PyBullet:
+  worker processes) over one thread / one in-process client.
 Reported numbers are medians over rounds; ratios are medians of per-round ratios.
 """
 
@@ -50,6 +54,59 @@ def _raw_mujoco_rate(config: TaskConfig, seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
+def _raw_pybullet_rate(config: TaskConfig, seconds: float) -> float:
+    import pybullet as p
+
+    from quadmimic.envs.backends.pybullet_backend import PybulletWorld, parked_state
+    from quadmimic.envs.robot import load_robot
+
+    sim = config.sim
+    world = PybulletWorld(_backend_params(config), np.arange(1))
+    try:
+        world.set_state(np.arange(1), parked_state(1))
+        body, joints, cid = int(world.bodies[0]), world.joint_ids, world.client
+        effort = load_robot().effort_limit
+        rng = np.random.default_rng(0)
+        steps, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            target = NOMINAL_POSE + rng.normal(0.0, 0.1, 12)
+            for _ in range(sim.substeps):
+                state = p.getJointStates(body, joints, physicsClientId=cid)
+                q = np.array([s[0] for s in state])
+                qd = np.array([s[1] for s in state])
+                torque = np.clip(sim.kp * (target - q) - sim.kd * qd, -effort, effort)
+                p.setJointMotorControlArray(
+                    body, joints, p.TORQUE_CONTROL, forces=torque.tolist(), physicsClientId=cid
+                )
+                p.stepSimulation(physicsClientId=cid)
+            steps += sim.substeps
+        return steps / (time.perf_counter() - start)
+    finally:
+        world.close()
+
+
+def _backend_params(config: TaskConfig):
+    from quadmimic.envs.backends import BackendParams
+
+    sim = config.sim
+    return BackendParams(
+        sim.timestep,
+        sim.substeps,
+        sim.friction,
+        sim.kp,
+        sim.kd,
+        sim.contact_timeconst,
+        sim.num_threads,
+    )
+
+
+# backend -> (raw rate, what "raw" steps, unit of parallelism)
+RAW_ENGINES = {
+    "mujoco": (_raw_mujoco_rate, "mj_step", "threads"),
+    "pybullet": (_raw_pybullet_rate, "stepSimulation + PD torque per substep", "processes"),
+}
+
+
 class _TimedBackend:
     """Wraps a backend to accumulate the time spent in its step call."""
 
@@ -91,8 +148,11 @@ def run(
     repeats: int = 3,
     overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    if backend != "mujoco":
-        raise ValueError(f"bench perf env: backend {backend!r} arrives with F3; use mujoco")
+    if backend not in RAW_ENGINES:
+        raise ValueError(
+            f"bench perf env: no raw rate for backend {backend!r} (known: {', '.join(RAW_ENGINES)})"
+        )
+    raw_rate, raw_engine, parallel_unit = RAW_ENGINES[backend]
     config = override(TaskConfig(), overrides or {})
     motions = MotionLibrary([stand_clip(), trot_clip()])
     substeps = config.sim.substeps
@@ -116,9 +176,13 @@ def run(
         {n: [] for n in num_envs},
         [],
     )
+    # What the configured parallelism came to at the largest N (threads or worker processes).
+    parallel_count = getattr(envs[largest].backend, "num_workers", None) or min(
+        config.sim.num_threads, largest
+    )
     try:
         for _ in range(repeats):
-            raw = _raw_mujoco_rate(config, seconds) / substeps
+            raw = raw_rate(config, seconds) / substeps
             raw_rates.append(raw)
             for n, env in envs.items():
                 rate, share = _env_rate(env, seconds)
@@ -143,26 +207,31 @@ def run(
     target_met = None
     if str(TARGET_N) in per_n:
         target_met = per_n[str(TARGET_N)]["ratio"] >= TARGET_RATIO
-    return {
+    result = {
         "backend": backend,
         "timestep": config.sim.timestep,
         "substeps": substeps,
         "threads": config.sim.num_threads,
         "repeats": repeats,
         "seconds_per_measurement": seconds,
-        "raw_mj_steps_per_s": round(raw_median * substeps, 1),
+        "raw_engine": raw_engine,
+        "raw_engine_steps_per_s": round(raw_median * substeps, 1),
         "raw_steps_per_s": round(raw_median, 1),
         "num_envs": per_n,
+        "parallelism": {"unit": parallel_unit, "count": parallel_count, "num_envs": largest},
         "second_core_speedup": {"num_envs": largest, "ratio": round(speedup, 3)},
         "target": {"num_envs": TARGET_N, "ratio": TARGET_RATIO, "met": target_met},
     }
+    if backend == "mujoco":
+        result["raw_mj_steps_per_s"] = result["raw_engine_steps_per_s"]  # the F1 name
+    return result
 
 
 def render(result: dict[str, Any]) -> str:
     lines = [
         f"backend {result['backend']}: timestep {result['timestep']} s, {result['substeps']} "
         f"substeps per control step, {result['threads']} threads, medians of {result['repeats']}",
-        f"raw mj_step (1 thread): {result['raw_mj_steps_per_s']:.0f} steps/s "
+        f"raw {result['raw_engine']} (1 core): {result['raw_engine_steps_per_s']:.0f} steps/s "
         f"= {result['raw_steps_per_s']:.0f} control steps/s",
         f"{'N':>4} {'env steps/s':>12} {'ratio to raw':>13} {'physics share':>14}",
     ]
@@ -171,8 +240,11 @@ def render(result: dict[str, Any]) -> str:
             f"{n:>4} {row['steps_per_s']:>12.0f} {row['ratio']:>13.2f} "
             f"{row['physics_share']:>14.2f}"
         )
-    sc = result["second_core_speedup"]
-    lines.append(f"second core speed-up at N={sc['num_envs']}: x{sc['ratio']:.2f}")
+    sc, par = result["second_core_speedup"], result["parallelism"]
+    lines.append(
+        f"speed-up at N={sc['num_envs']} from {par['count']} {par['unit']} over 1: "
+        f"x{sc['ratio']:.2f}"
+    )
     target = result["target"]
     if target["met"] is not None:
         lines.append(

@@ -10,6 +10,7 @@ from quadmimic.envs.backends.base import BackendParams, PhysicsBackend, SimState
 # name -> (module, class, engine module whose presence makes the backend available)
 BACKENDS = {
     "mujoco": ("quadmimic.envs.backends.mujoco_backend", "MujocoBackend", "mujoco"),
+    "pybullet": ("quadmimic.envs.backends.pybullet_backend", "PybulletBackend", "pybullet"),
 }
 
 

@@ -239,3 +239,36 @@ def test_sampler_is_used_and_told_how_episodes_end(backend, motions):
         env.step(np.zeros((2, 12)))
     assert sampler.ended[-1] == ([1], [False])  # env 1 reached its 5-step limit
     env.close()
+
+
+def test_a_policy_trained_on_one_backend_runs_on_the_others(backend, motions):
+    """Backends are interchangeable for the same task: equal spaces, and the same seed gives
+    the same episodes and the same first observation, so a policy evaluates anywhere."""
+    from stable_baselines3 import PPO
+
+    others = [b for b in BACKENDS if b != backend]
+    if not others:
+        pytest.skip("only one backend is installed")
+    overrides = {"episode_length_s": 0.2}
+    train = ImitationVecEnv(
+        make("a1_imitation", motions, 2, backend=backend, seed=0, overrides=overrides)
+    )
+    model = PPO("MlpPolicy", train, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(32)
+    train.seed(5)
+    first = train.reset()
+    for other in others:
+        venv = ImitationVecEnv(
+            make("a1_imitation", motions, 2, backend=other, seed=0, overrides=overrides)
+        )
+        assert venv.observation_space == train.observation_space
+        assert venv.action_space == train.action_space
+        venv.seed(5)
+        obs = venv.reset()
+        np.testing.assert_allclose(obs, first, atol=1e-6)
+        for _ in range(12):  # past the 10-step episode end: auto-reset works too
+            actions, _ = model.predict(obs, deterministic=True)
+            obs, rewards, _, _ = venv.step(actions)
+            assert obs.shape == first.shape and np.all(np.isfinite(rewards))
+        venv.close()
+    train.close()
