@@ -8,7 +8,10 @@ the same file (for a machine without pybullet). ``QUADMIMIC_HOME`` is the one da
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 A1_URDF_ENV = "QUADMIMIC_A1_URDF"
@@ -59,3 +62,20 @@ def runs_dir() -> Path:
     path = data_home() / "runs"
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+@contextlib.contextmanager
+def file_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (created if needed) for the ``with`` block.
+
+    One process at a time per dataset build or run directory: others wait, then find the
+    work done. A lock held by a killed process is released by the kernel.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

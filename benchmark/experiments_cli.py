@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from quadmimic.envs.config import ConfigError
 
@@ -54,9 +55,15 @@ def _list(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from quadmimic.experiments.runner import run
 
+    if args.workers < 0:
+        raise ConfigError(f"--workers must be >= 0, got {args.workers}")
     result = run(_request(args))
     print(json.dumps(result, indent=None if args.json else 2))
-    return 0 if result["state"]["fail"] == 0 or result["state"]["cells_done"] else 1
+    unfinished = result["state"]["cells"] - result["state"]["cells_done"]
+    if args.workers and unfinished:
+        print(f"bench: {unfinished} cell(s) failed; see the log above", file=sys.stderr)
+        return 1
+    return 0
 
 
 def _worker(args: argparse.Namespace) -> int:
@@ -95,7 +102,9 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
 
     run = sub.add_parser("run", help="run an experiment's grid (train, evaluate, reuse)")
     _grid_options(run)
-    run.add_argument("--workers", type=int, default=1, help="local worker processes")
+    run.add_argument(
+        "--workers", type=int, default=1, help="local worker processes (0: only register the grid)"
+    )
     run.add_argument("--json", action="store_true")
     run.set_defaults(func=_run)
 

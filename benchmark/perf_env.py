@@ -88,16 +88,7 @@ def _raw_pybullet_rate(config: TaskConfig, seconds: float) -> float:
 def _backend_params(config: TaskConfig):
     from quadmimic.envs.backends import BackendParams
 
-    sim = config.sim
-    return BackendParams(
-        sim.timestep,
-        sim.substeps,
-        sim.friction,
-        sim.kp,
-        sim.kd,
-        sim.contact_timeconst,
-        sim.num_threads,
-    )
+    return BackendParams.from_sim_config(config.sim)
 
 
 # backend -> (raw rate, what "raw" steps, unit of parallelism)

@@ -60,19 +60,7 @@ class BatchedImitationEnv:
         self.rng = np.random.default_rng(seed)
         sim = config.sim
         self.backend_name = backend
-        self.backend = create_backend(
-            backend,
-            num_envs,
-            BackendParams(
-                sim.timestep,
-                sim.substeps,
-                sim.friction,
-                sim.kp,
-                sim.kd,
-                sim.contact_timeconst,
-                sim.num_threads,
-            ),
-        )
+        self.backend = create_backend(backend, num_envs, BackendParams.from_sim_config(sim))
         self.control_dt = sim.control_dt
         if config.action_mode == "nominal":
             self.action_low = JOINT_LOWER - NOMINAL_POSE

@@ -8,8 +8,6 @@ Both are idempotent: running a cell twice does no work the second time.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -19,6 +17,7 @@ from quadmimic.agents.config import TrainConfig, config_hash, train_config
 from quadmimic.agents.eval_run import evaluate_run
 from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.agents.trainer import train
+from quadmimic.assets import file_lock
 from quadmimic.envs.backends import available_backends
 from quadmimic.envs.config import to_dict
 from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
@@ -138,18 +137,6 @@ def _eval_backends(spec: tuple[str, ...], train_backend: str, installed: list[st
     return out
 
 
-@contextlib.contextmanager
-def _locked(path: Path):
-    """One process at a time per run directory (two studies may share a run)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def checkpoint_for(run: RunDirectory, fraction: float, iterations: int) -> int:
     """The latest checkpoint at or before ``fraction`` of the budget (the first if none)."""
     available = run.list_checkpoints()
@@ -163,7 +150,8 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
     run_path = runs_root / cell.key
     run = RunDirectory(run_path)
     done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
-    with _locked(runs_root / ".locks" / f"{cell.key}.lock"):
+    # One process at a time per run directory: two grids may share a run.
+    with file_lock(runs_root / ".locks" / f"{cell.key}.lock"):
         if run.status().get("state") != "finished":
             train(cell.config, run_path, resume=run.exists(), progress=progress)
             done["trained"] = True

@@ -1,7 +1,8 @@
 """``bench run``: expand an experiment into cells, register them, and work them off.
 
 With ``workers=1`` the cells run in this process; with more, that many ``bench worker``
-processes share the grid through the storage (the same way workers on other machines do).
+processes share the grid through the storage (the same way workers on other machines do);
+``workers=0`` only registers the grid for workers started elsewhere.
 """
 
 from __future__ import annotations
@@ -59,7 +60,9 @@ def run(request: RunRequest, runs_root: Path | None = None) -> dict:
     began = time.perf_counter()
     cells, study = prepare(request)
     main_log(f"grid {study.study_name}: {len(cells)} cells, {request.workers} worker(s)")
-    if request.workers <= 1:
+    if request.workers == 0:  # register the grid only; `bench worker` processes do the work
+        done = {"cells": 0, "trained": 0, "failed": 0}
+    elif request.workers == 1:
         done = work(study, runs_root, log=main_log)
     else:
         command = [sys.executable, "-m", "quadmimic.benchmark.cli", "worker"]

@@ -71,3 +71,16 @@ class BackendParams:
     contact_timeconst: float
     num_threads: int
     max_joint_speed: float = 1000.0  # rad/s; beyond this the state is treated as diverged
+
+    @classmethod
+    def from_sim_config(cls, sim) -> BackendParams:
+        """The backend settings of a :class:`~quadmimic.envs.config.SimConfig`."""
+        return cls(
+            sim.timestep,
+            sim.substeps,
+            sim.friction,
+            sim.kp,
+            sim.kd,
+            sim.contact_timeconst,
+            sim.num_threads,
+        )

@@ -18,20 +18,18 @@ Datasets (all 60 Hz):
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import os
 import re
 from collections import Counter
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from quadmimic.assets import motions_dir
+from quadmimic.assets import file_lock, motions_dir
 from quadmimic.envs.motion.clip import (
     MOTION_TYPES,
     ClipFormatError,
@@ -244,18 +242,6 @@ def _manifest_ok(root: Path, spec: DatasetSpec, verify: bool = True) -> bool:
     )
 
 
-@contextlib.contextmanager
-def _locked(root: Path) -> Iterator[None]:
-    """One builder per dataset directory at a time (others wait, then find it built)."""
-    root.mkdir(parents=True, exist_ok=True)
-    with open(root / ".lock", "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-
-
 def _usable(path: Path, name: str, motion_type: str) -> bool:
     try:
         clip = load_clip(path)
@@ -275,7 +261,8 @@ def build_dataset(
     """
     spec = get_spec(name)
     root = dataset_dir(name)
-    with _locked(root):
+    # One builder per dataset directory at a time (others wait, then find it built).
+    with file_lock(root / ".lock"):
         if not force and _manifest_ok(root, spec):
             return root
         pending = _read_json(root / PENDING)
