@@ -1,0 +1,136 @@
+"""``bench motions import`` and ``bench motions show`` (F2 part B).
+
+bench motions import FILE --format dog-keypoints|motion-imitation [--robot laikago]
+                     [--type TYPE] [--name NAME] [--trim auto|START:END] -o OUT.npz
+    Retarget a real motion file onto the A1, run the quality checks and print them. The clip
+    is always written; a clip that fails a check exits with status 1 (listed, never dropped).
+bench motions show CLIP -o FILE.rrd [--no-meshes]
+    A Rerun recording of a clip: CLIP is a clip file (.npz) or DATASET/CLIPNAME.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from quadmimic.envs.motion.clip import MOTION_TYPES, ClipFormatError, MotionClip
+
+USER_ERRORS: tuple[type[BaseException], ...] = (ClipFormatError,)
+
+
+def _parse_trim(text: str) -> str | tuple[int, int | None]:
+    if text == "auto":
+        return text
+    start, sep, end = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return int(start or 0), (int(end) if end else None)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--trim takes 'auto' or START:END source frames (END may be empty), got {text!r}"
+        ) from None
+
+
+def _import(args: argparse.Namespace) -> int:
+    from quadmimic.envs.motion.clip import save_clip
+    from quadmimic.envs.motion.importers import import_motion
+    from quadmimic.envs.motion.quality import check_clip, quality_table
+
+    start = time.perf_counter()
+    clip = import_motion(
+        args.file,
+        args.format,
+        robot=args.robot,
+        motion_type=args.type,
+        name=args.name,
+        trim=args.trim,
+    )
+    result = check_clip(clip)
+    out = save_clip(clip, args.output)
+    print(quality_table([result]))
+    print(
+        f"wrote {out} ({clip.num_frames} frames, {clip.duration:.2f} s at {clip.fps:g} Hz, "
+        f"{time.perf_counter() - start:.1f} s)"
+    )
+    if not result.passed:
+        print(
+            f"bench motions import: {clip.name} fails the quality checks (written anyway, "
+            f"for inspection): {'; '.join(result.failures)}",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+def resolve_clip(spec: str) -> MotionClip:
+    """A clip file path, or ``DATASET/CLIPNAME`` of a built dataset (by clip name or stem)."""
+    from quadmimic.envs.motion.clip import load_clip
+
+    path = Path(spec).expanduser()
+    if path.is_file():
+        return load_clip(path)
+    dataset, sep, clip_name = spec.partition("/")
+    if sep:
+        from quadmimic.envs.motion import datasets
+
+        if dataset in datasets.DATASETS:
+            files = datasets.clip_files(dataset, build=False)
+            for file in files:
+                if file.stem == clip_name:
+                    return load_clip(file)
+            for file in files:
+                clip = load_clip(file)
+                if clip.name == clip_name:
+                    return clip
+            raise ClipFormatError(f"dataset {dataset!r} has no clip named {clip_name!r}")
+    raise ClipFormatError(f"{spec}: no such clip file (and not DATASET/CLIPNAME)")
+
+
+def _show(args: argparse.Namespace) -> int:
+    from quadmimic.reports.rerun_motion import write_motion_recording
+
+    clip = resolve_clip(args.clip)
+    start = time.perf_counter()
+    out = write_motion_recording(clip, args.output, meshes=not args.no_meshes)
+    size = out.stat().st_size / 1e6
+    print(
+        f"wrote {out} ({clip.name}: {clip.num_frames} frames, {size:.1f} MB, "
+        f"{time.perf_counter() - start:.1f} s); open it with: rerun {out}"
+    )
+    return 0
+
+
+def register(motions_sub: argparse._SubParsersAction) -> None:
+    """Add ``import`` and ``show`` to the ``bench motions`` subcommands."""
+    from quadmimic.envs.motion.importers import FORMATS, ROBOTS
+
+    imp = motions_sub.add_parser(
+        "import", help="retarget a real motion file onto the A1 and check its quality"
+    )
+    imp.add_argument("file", help="the motion file")
+    imp.add_argument("--format", required=True, choices=FORMATS, help="the file's format")
+    imp.add_argument(
+        "--robot", choices=ROBOTS, default=None, help="source robot of motion-imitation clips"
+    )
+    imp.add_argument("--type", default="imported", choices=MOTION_TYPES, help="motion type")
+    imp.add_argument("--name", default=None, help="clip name (default: from the file name)")
+    imp.add_argument(
+        "--trim",
+        type=_parse_trim,
+        default=None,
+        metavar="auto|START:END",
+        help="keep source frames START:END; 'auto': dog_clips_info.txt's trim points",
+    )
+    imp.add_argument("-o", "--output", required=True, metavar="OUT.npz", help="clip file")
+    imp.set_defaults(func=_import)
+
+    show = motions_sub.add_parser("show", help="write a Rerun recording (.rrd) of a clip")
+    show.add_argument("clip", metavar="CLIP", help="a clip file (.npz) or DATASET/CLIPNAME")
+    show.add_argument("-o", "--output", required=True, metavar="FILE.rrd")
+    show.add_argument(
+        "--no-meshes", action="store_true", help="legs as lines, no A1 meshes (a smaller file)"
+    )
+    show.set_defaults(func=_show)

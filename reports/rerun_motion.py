@@ -1,0 +1,290 @@
+"""Rerun recordings of reference clips (``bench motions show CLIP -o FILE.rrd``).
+
+Entities (timelines ``time``, seconds of clip time, and ``frame``):
+
+- ``world/a1/trunk/...``: the A1 from its URDF. Every link with a mesh visual gets its mesh
+  once (static ``Asset3D`` under ``<link>/visual``, placed by the URDF visual origin); the
+  link transforms follow the URDF tree (trunk -> hip -> thigh -> calf) and are animated per
+  frame: the trunk by the clip's root pose, each link by its joint origin and the joint's
+  rotation about its axis, so the viewer composes the same forward kinematics as
+  :mod:`quadmimic.envs.kinematics`. With ``meshes=False`` the legs are line strips instead.
+- ``world/feet`` (moving foot-sphere centres, green in contact) and ``world/traces/<leg>``,
+  ``world/com`` and ``world/traces/com``: the whole paths as static line strips.
+- ``plots/contact/<leg>``: contact phases as 0/1 scalars (foot centre below
+  ``radius + contact_margin`` of the default quality thresholds, the quality check's rule);
+  ``plots/com_height`` and ``plots/joints/<joint>``.
+
+Everything animated is sent column-wise (``send_columns``), one call per entity.
+"""
+
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadmimic.assets import a1_urdf_path
+from quadmimic.envs.kinematics import forward_kinematics
+from quadmimic.envs.motion.clip import MotionClip
+from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.motion.quality import QualityThresholds
+from quadmimic.envs.motion.retarget_ik import matrix_to_quat
+from quadmimic.envs.robot import JOINT_NAMES, LEGS, TRUNK_LINK, load_robot
+from quadmimic.envs.rotations import quat_from_axis_angle, quat_multiply, rpy_to_matrix
+
+LINK_COLOR = (230, 120, 40)
+CONTACT_COLOR = (40, 200, 90)
+SWING_COLOR = (70, 140, 230)
+COM_COLOR = (200, 40, 160)
+
+
+@dataclass(frozen=True)
+class _Visual:
+    mesh: Path
+    xyz: np.ndarray
+    rpy: np.ndarray
+    scale: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Joint:
+    name: str
+    kind: str
+    parent: str
+    child: str
+    xyz: np.ndarray
+    rpy: np.ndarray
+    axis: np.ndarray
+
+
+def _vec(text: str | None, default: str = "0 0 0") -> np.ndarray:
+    return np.array([float(v) for v in (text or default).split()])
+
+
+@functools.lru_cache(maxsize=2)
+def _read_urdf(path: Path) -> tuple[dict[str, list[_Visual]], list[_Joint]]:
+    """Mesh visuals per link and the joints (only what the recording needs)."""
+    root = ET.parse(path).getroot()
+    visuals: dict[str, list[_Visual]] = {}
+    for link in root.iter("link"):
+        for visual in link.findall("visual"):
+            mesh = visual.find("geometry/mesh")
+            if mesh is None:
+                continue  # boxes and spheres (imu, toes): the feet are drawn as points
+            origin = visual.find("origin")
+            visuals.setdefault(link.get("name"), []).append(
+                _Visual(
+                    mesh=path.parent / mesh.get("filename"),
+                    xyz=_vec(origin.get("xyz") if origin is not None else None),
+                    rpy=_vec(origin.get("rpy") if origin is not None else None),
+                    scale=_vec(mesh.get("scale"), "1 1 1"),
+                )
+            )
+    joints = []
+    for joint in root.iter("joint"):
+        if joint.find("parent") is None:  # <transmission> children reuse the tag
+            continue
+        origin = joint.find("origin")
+        axis = joint.find("axis")
+        joints.append(
+            _Joint(
+                name=joint.get("name"),
+                kind=joint.get("type"),
+                parent=joint.find("parent").get("link"),
+                child=joint.find("child").get("link"),
+                xyz=_vec(origin.get("xyz") if origin is not None else None),
+                rpy=_vec(origin.get("rpy") if origin is not None else None),
+                axis=_vec(axis.get("xyz") if axis is not None else None, "1 0 0"),
+            )
+        )
+    return visuals, joints
+
+
+def _entity_paths(joints: list[_Joint]) -> dict[str, str]:
+    """Entity path of every link reachable from the trunk, following the URDF tree."""
+    paths = {TRUNK_LINK: f"world/a1/{TRUNK_LINK}"}
+    frontier = [TRUNK_LINK]
+    while frontier:
+        parent = frontier.pop()
+        for joint in joints:
+            if joint.parent == parent and joint.child not in paths:
+                paths[joint.child] = f"{paths[parent]}/{joint.child}"
+                frontier.append(joint.child)
+    return paths
+
+
+def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
+    return quat_wxyz[..., [1, 2, 3, 0]]
+
+
+def _rpy_quat(rpy: np.ndarray) -> np.ndarray:
+    """URDF rpy as a wxyz quaternion (through the matrix: rpy_to_matrix is the reference)."""
+    return matrix_to_quat(rpy_to_matrix(rpy))
+
+
+def _resolve(clip: MotionClip | tuple[MotionLibrary, int | str]) -> MotionClip:
+    if isinstance(clip, MotionClip):
+        return clip
+    library, which = clip
+    index = library.index(which) if isinstance(which, str) else int(which)
+    return library.clips[index]
+
+
+def robot_transforms(clip: MotionClip) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Entity path -> (translation (T, 3), quaternion xyzw (T, 4)) of every A1 link frame
+    relative to its parent entity (the trunk's relative to the world), as recorded."""
+    _, joints = _read_urdf(a1_urdf_path())
+    paths = _entity_paths(joints)
+    frames = clip.num_frames
+    out = {paths[TRUNK_LINK]: (clip.root_pos, _xyzw(clip.root_quat))}
+    for joint in joints:
+        if joint.child not in paths:
+            continue
+        quat = np.tile(_rpy_quat(joint.rpy), (frames, 1))
+        if joint.kind in ("revolute", "continuous") and joint.name in JOINT_NAMES:
+            angle = clip.joint_pos[:, JOINT_NAMES.index(joint.name)]
+            axis = joint.axis / np.linalg.norm(joint.axis)
+            quat = quat_multiply(quat, quat_from_axis_angle(axis, angle))
+        out[paths[joint.child]] = (np.tile(joint.xyz, (frames, 1)), _xyzw(quat))
+    return out
+
+
+def _log_robot(rec, rr, clip: MotionClip, index, meshes: bool) -> None:
+    for entity, (translation, quat) in robot_transforms(clip).items():
+        if np.ptp(translation, axis=0).max() == 0 and np.ptp(quat, axis=0).max() == 0:
+            # Fixed joints (and joints that never move): one static transform.
+            rec.log(
+                entity, rr.Transform3D(translation=translation[0], quaternion=quat[0]), static=True
+            )
+        else:
+            rec.send_columns(
+                entity,
+                indexes=index,
+                columns=rr.Transform3D.columns(translation=translation, quaternion=quat),
+            )
+    if not meshes:
+        return
+    visuals, joints = _read_urdf(a1_urdf_path())
+    paths = _entity_paths(joints)
+    for link, items in visuals.items():
+        if link not in paths:
+            continue
+        for k, visual in enumerate(items):
+            entity = f"{paths[link]}/visual" + (f"_{k}" if k else "")
+            rec.log(
+                entity,
+                rr.Transform3D(
+                    translation=visual.xyz,
+                    quaternion=_xyzw(_rpy_quat(visual.rpy)),
+                    scale=visual.scale,
+                ),
+                static=True,
+            )
+            rec.log(entity, rr.Asset3D(path=visual.mesh, albedo_factor=LINK_COLOR), static=True)
+
+
+def _log_skeleton(rec, rr, kin, index) -> None:
+    """Legs as line strips hip -> thigh -> calf -> foot (the meshless view)."""
+    frames = len(kin.feet)
+    legs = np.concatenate([kin.joint_pos_world, kin.feet[:, :, None, :]], axis=2)  # (T,4,4,3)
+    rec.send_columns(
+        "world/legs",
+        indexes=index,
+        columns=rr.LineStrips3D.columns(strips=list(legs.reshape(frames * 4, 4, 3))).partition(
+            [4] * frames
+        ),
+    )
+    rec.log("world/legs", rr.LineStrips3D.from_fields(colors=[LINK_COLOR]), static=True)
+
+
+def write_motion_recording(
+    clip: MotionClip | tuple[MotionLibrary, int | str],
+    path: str | Path,
+    meshes: bool = True,
+) -> Path:
+    """Write a Rerun recording (``.rrd``) of a reference clip; returns the path.
+
+    ``clip`` is a :class:`MotionClip` or ``(library, clip index or name)``. The file is
+    written next to ``path`` and renamed into place, so a failed write leaves nothing behind.
+    """
+    import rerun as rr
+
+    clip = _resolve(clip)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    robot = load_robot()
+    kin = forward_kinematics(robot, clip.root_pos, clip.root_quat, clip.joint_pos)
+    margin = QualityThresholds().contact_margin
+    contact = kin.feet[..., 2] < robot.foot_radius + margin
+    frames = clip.num_frames
+    times = np.arange(frames) / clip.fps
+    index = [
+        rr.TimeColumn("time", duration=times),
+        rr.TimeColumn("frame", sequence=np.arange(frames)),
+    ]
+
+    tmp = path.with_name(f".{path.name}.tmp")
+    rec = rr.RecordingStream("quadmimic", recording_id=f"motion-{clip.name}")
+    rec.save(str(tmp))
+    try:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log(
+            "info",
+            rr.TextDocument(
+                f"clip {clip.name} ({clip.motion_type}): {frames} frames at {clip.fps:g} Hz, "
+                f"{clip.duration:.2f} s; source {clip.source}"
+            ),
+            static=True,
+        )
+        _log_robot(rec, rr, clip, index, meshes)
+        if not meshes:
+            _log_skeleton(rec, rr, kin, index)
+        colors = np.where(contact.reshape(-1, 1), CONTACT_COLOR, SWING_COLOR).astype(np.uint8)
+        rec.send_columns(
+            "world/feet",
+            indexes=index,
+            columns=rr.Points3D.columns(positions=kin.feet.reshape(-1, 3), colors=colors).partition(
+                [4] * frames
+            ),
+        )
+        rec.log("world/feet", rr.Points3D.from_fields(radii=[robot.foot_radius]), static=True)
+        rec.send_columns(
+            "world/com",
+            indexes=index,
+            columns=rr.Points3D.columns(positions=kin.com).partition([1] * frames),
+        )
+        rec.log(
+            "world/com", rr.Points3D.from_fields(colors=[COM_COLOR], radii=[0.015]), static=True
+        )
+        for leg, name in enumerate(LEGS):
+            rec.log(
+                f"world/traces/{name}",
+                rr.LineStrips3D([kin.feet[:, leg]], colors=[SWING_COLOR]),
+                static=True,
+            )
+            rec.send_columns(
+                f"plots/contact/{name}",
+                indexes=index,
+                columns=rr.Scalars.columns(scalars=contact[:, leg].astype(float)),
+            )
+        rec.log("world/traces/com", rr.LineStrips3D([kin.com], colors=[COM_COLOR]), static=True)
+        rec.send_columns(
+            "plots/com_height", indexes=index, columns=rr.Scalars.columns(scalars=kin.com[:, 2])
+        )
+        for j, name in enumerate(JOINT_NAMES):
+            rec.send_columns(
+                f"plots/joints/{name}",
+                indexes=index,
+                columns=rr.Scalars.columns(scalars=clip.joint_pos[:, j]),
+            )
+        rec.flush()
+    except BaseException:
+        del rec
+        tmp.unlink(missing_ok=True)
+        raise
+    del rec  # closes the file sink
+    tmp.replace(path)
+    return path
