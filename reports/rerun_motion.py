@@ -103,9 +103,9 @@ def _read_urdf(path: Path) -> tuple[dict[str, list[_Visual]], list[_Joint]]:
     return visuals, joints
 
 
-def _entity_paths(joints: list[_Joint]) -> dict[str, str]:
+def _entity_paths(joints: list[_Joint], root: str = "world/a1") -> dict[str, str]:
     """Entity path of every link reachable from the trunk, following the URDF tree."""
-    paths = {TRUNK_LINK: f"world/a1/{TRUNK_LINK}"}
+    paths = {TRUNK_LINK: f"{root}/{TRUNK_LINK}"}
     frontier = [TRUNK_LINK]
     while frontier:
         parent = frontier.pop()
@@ -133,11 +133,13 @@ def _resolve(clip: MotionClip | tuple[MotionLibrary, int | str]) -> MotionClip:
     return library.clips[index]
 
 
-def robot_transforms(clip: MotionClip) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+def robot_transforms(
+    clip: MotionClip, root: str = "world/a1"
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Entity path -> (translation (T, 3), quaternion xyzw (T, 4)) of every A1 link frame
     relative to its parent entity (the trunk's relative to the world), as recorded."""
     _, joints = _read_urdf(a1_urdf_path())
-    paths = _entity_paths(joints)
+    paths = _entity_paths(joints, root)
     frames = clip.num_frames
     out = {paths[TRUNK_LINK]: (clip.root_pos, _xyzw(clip.root_quat))}
     for joint in joints:
@@ -152,8 +154,16 @@ def robot_transforms(clip: MotionClip) -> dict[str, tuple[np.ndarray, np.ndarray
     return out
 
 
-def _log_robot(rec, rr, clip: MotionClip, index, meshes: bool) -> None:
-    for entity, (translation, quat) in robot_transforms(clip).items():
+def log_robot(
+    rec, clip: MotionClip, index, meshes: bool = True, root: str = "world/a1", color=None
+) -> None:
+    """Log the A1 of ``clip`` under ``root``: link transforms per frame (columns on ``index``),
+    and, with ``meshes``, each link's URDF mesh once. Rollout recordings use it twice, for
+    the simulated robot and for its reference."""
+    import rerun as rr
+
+    color = LINK_COLOR if color is None else color
+    for entity, (translation, quat) in robot_transforms(clip, root).items():
         if np.ptp(translation, axis=0).max() == 0 and np.ptp(quat, axis=0).max() == 0:
             # Fixed joints (and joints that never move): one static transform.
             rec.log(
@@ -168,7 +178,7 @@ def _log_robot(rec, rr, clip: MotionClip, index, meshes: bool) -> None:
     if not meshes:
         return
     visuals, joints = _read_urdf(a1_urdf_path())
-    paths = _entity_paths(joints)
+    paths = _entity_paths(joints, root)
     for link, items in visuals.items():
         if link not in paths:
             continue
@@ -183,7 +193,7 @@ def _log_robot(rec, rr, clip: MotionClip, index, meshes: bool) -> None:
                 ),
                 static=True,
             )
-            rec.log(entity, rr.Asset3D(path=visual.mesh, albedo_factor=LINK_COLOR), static=True)
+            rec.log(entity, rr.Asset3D(path=visual.mesh, albedo_factor=color), static=True)
 
 
 def _log_skeleton(rec, rr, kin, index) -> None:
@@ -239,7 +249,7 @@ def write_motion_recording(
             ),
             static=True,
         )
-        _log_robot(rec, rr, clip, index, meshes)
+        log_robot(rec, clip, index, meshes)
         if not meshes:
             _log_skeleton(rec, rr, kin, index)
         colors = np.where(contact.reshape(-1, 1), CONTACT_COLOR, SWING_COLOR).astype(np.uint8)

@@ -1,6 +1,8 @@
 """Rerun recordings of evaluation rollouts: the simulated robot beside its reference.
 
 Entities (timeline ``time``, seconds of clip time):
+- ``world/robot/a1``, ``world/reference/a1``: the A1 meshes from the URDF, animated (with
+  ``meshes=False``, only the skeletons below);
 - ``world/robot/legs``, ``world/reference/legs``: each leg as a line strip hip → thigh → calf
   → foot from forward kinematics, plus the trunk outline through the four hips; the
   reference overlays the robot in the same frame (toggle either in the viewer);
@@ -19,7 +21,9 @@ import numpy as np
 
 from quadmimic.agents.evaluate import Rollout
 from quadmimic.envs.kinematics import forward_kinematics
+from quadmimic.envs.motion.clip import MotionClip
 from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.reports.rerun_motion import log_robot
 
 FOOT_NAMES = ("FR", "FL", "RR", "RL")
 ROBOT_COLOR = (230, 120, 40)
@@ -69,8 +73,17 @@ def _send_body(rec, rr, prefix: str, times, kin, contact: np.ndarray, color) -> 
         )
 
 
+def _as_clip(name: str, motion_type: str, times, base_pos, base_quat, joint_pos) -> MotionClip:
+    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 50.0
+    return MotionClip(name, motion_type, fps, base_pos, base_quat, joint_pos)
+
+
 def write_rollout_recording(
-    path: Path | str, rollout: Rollout, motions: MotionLibrary, clip_id: int
+    path: Path | str,
+    rollout: Rollout,
+    motions: MotionLibrary,
+    clip_id: int,
+    meshes: bool = True,
 ) -> Path:
     """Write ``rollout`` (of clip ``clip_id`` in ``motions``) to an ``.rrd`` file."""
     import rerun as rr
@@ -99,6 +112,15 @@ def write_rollout_recording(
         ),
         static=True,
     )
+    if meshes:
+        name, motion_type = motions.names[clip_id], motions.motion_types[clip_id]
+        sim_clip = _as_clip(
+            name, motion_type, times, data["base_pos"], data["base_quat"], data["joint_pos"]
+        )
+        ref_clip = _as_clip(name, motion_type, times, ref.base_pos, ref.base_quat, ref.joint_pos)
+        index = [rr.TimeColumn("time", duration=times)]
+        log_robot(rec, sim_clip, index, root="world/robot/a1", color=ROBOT_COLOR)
+        log_robot(rec, ref_clip, index, root="world/reference/a1", color=REFERENCE_COLOR)
     _send_body(rec, rr, "robot", times, sim_kin, data["foot_contact"].astype(bool), ROBOT_COLOR)
     _send_body(rec, rr, "reference", times, ref_kin, ref_contact, REFERENCE_COLOR)
     index = [rr.TimeColumn("time", duration=times)]
