@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Start a throwaway PostgreSQL 15 server on 127.0.0.1:$PGPORT for the registry tests and print
-# the storage URL. Installs the Debian packages when the server binaries are missing.
+# Start a throwaway PostgreSQL server on 127.0.0.1 for the registry tests and print the
+# storage URL. Installs the Debian packages when the server binaries are missing.
 set -euo pipefail
-PGPORT=${PGPORT:-55432}
+# A free port unless one is given: a server left by an earlier run must not block this one.
+PGPORT=${PGPORT:-$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}
 PGBIN=$(ls -d /usr/lib/postgresql/*/bin 2>/dev/null | sort -V | tail -1 || true)
 if [ -z "$PGBIN" ] || [ ! -x "$PGBIN/initdb" ]; then
   apt-get update -qq >/dev/null && apt-get install -y -qq postgresql >/dev/null
