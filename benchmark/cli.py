@@ -32,6 +32,7 @@ COMMAND_MODULES = (
     "quadmimic.benchmark.motions_cli",
     "quadmimic.benchmark.train_cli",
     "quadmimic.benchmark.experiments_cli",
+    "quadmimic.benchmark.sweep_cli",
 )
 
 

@@ -79,7 +79,15 @@ def _worker(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace) -> int:
     from quadmimic.reports.report import build_report
 
-    path = build_report(args.experiments or ["all"], out_dir=args.out, preset_name=args.preset)
+    experiments = list(args.experiments)
+    if "sweep" in experiments:  # the reward-weight sweep's report (F6)
+        from quadmimic.reports.sweep_report import build_sweep_report
+
+        experiments.remove("sweep")
+        print(f"report: {build_sweep_report(None, args.out)}")
+        if not experiments:
+            return 0
+    path = build_report(experiments or ["all"], out_dir=args.out, preset_name=args.preset)
     print(f"report: {path}")
     return 0
 
@@ -113,7 +121,9 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     worker.set_defaults(func=_worker)
 
     report = sub.add_parser("report", help="markdown + PNG report from stored results")
-    report.add_argument("experiments", nargs="*", help="experiments (default: all with results)")
+    report.add_argument(
+        "experiments", nargs="*", help="experiments, or sweep (default: all with results)"
+    )
     report.add_argument("-o", "--out", help="output directory (default: DATA/reports)")
     report.add_argument("--preset", help="preset whose runs to report (default: the largest found)")
     report.set_defaults(func=_report)

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import warnings
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import optuna
+from matplotlib.ticker import MaxNLocator
 from optuna.trial import FrozenTrial, TrialState
 
 from quadmimic.agents.config import config_hash
@@ -41,8 +43,15 @@ MAX_STORED_SEEDS = 10  # seeds probed for stored re-trained runs when none are t
 
 
 # -- re-training the best constants with several seeds -----------------------------------------
-def retrain(setup: SweepSetup, params: dict[str, float], seeds: int, runs_root: Path | None = None,
-            train_missing: bool = True, label: str = "best", log=main_log) -> list[dict]:  # fmt: skip
+def retrain(
+    setup: SweepSetup,
+    params: dict[str, float],
+    seeds: int,
+    runs_root: Path | None = None,
+    train_missing: bool = True,
+    label: str = "best",
+    log=main_log,
+) -> list[dict]:
     """Final evaluations of ``params`` with seeds ``definition.seed + 0..seeds-1``.
 
     The first seed is the sweep's own run of ``params`` (reused, not retrained). Without
@@ -71,9 +80,14 @@ def retrain(setup: SweepSetup, params: dict[str, float], seeds: int, runs_root: 
     return rows
 
 
-def compare_with_paper(setup: SweepSetup, params: dict[str, float], seeds: int,
-                       runs_root: Path | None = None, train_missing: bool = True,
-                       log=main_log) -> dict[str, Any]:  # fmt: skip
+def compare_with_paper(
+    setup: SweepSetup,
+    params: dict[str, float],
+    seeds: int,
+    runs_root: Path | None = None,
+    train_missing: bool = True,
+    log=main_log,
+) -> dict[str, Any]:
     """``params`` vs the paper's constants on the same seeds: tracked clips, mean ± 95 % CI.
 
     The improvement's interval is over the per-seed differences (paired by seed).
@@ -113,10 +127,16 @@ def history_figure(trials: list[FrozenTrial], paper_number: int | None, path: Pa
     fig, ax = plt.subplots(figsize=(7, 3.8))
     done = [t for t in trials if t.state == TrialState.COMPLETE]
     pruned = [t for t in trials if t.state == TrialState.PRUNED and t.intermediate_values]
-    ax.plot([t.number for t in done], [t.value for t in done], "o", color="tab:blue",
-            label="complete")  # fmt: skip
-    ax.plot([t.number for t in pruned], [_last(t) for t in pruned], "x", color="tab:gray",
-            label="pruned (last reported)")  # fmt: skip
+    ax.plot(
+        [t.number for t in done], [t.value for t in done], "o", color="tab:blue", label="complete"
+    )
+    ax.plot(
+        [t.number for t in pruned],
+        [_last(t) for t in pruned],
+        "x",
+        color="tab:gray",
+        label="pruned (last reported)",
+    )
     if done:
         best, xs, ys = -math.inf, [], []
         for t in done:
@@ -126,9 +146,16 @@ def history_figure(trials: list[FrozenTrial], paper_number: int | None, path: Pa
         ax.step(xs, ys, where="post", color="tab:green", label="best so far")
     paper = [t for t in done if t.number == paper_number]
     if paper:
-        ax.plot([paper[0].number], [paper[0].value], "*", ms=14, color="tab:red",
-                label="paper's constants")  # fmt: skip
+        ax.plot(
+            [paper[0].number],
+            [paper[0].value],
+            "*",
+            ms=14,
+            color="tab:red",
+            label="paper's constants",
+        )
     ax.set_xlabel("trial")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel(f"tracked clips − {TIE_BREAK}·CoM error")
     ax.set_title("optimisation history")
     ax.legend(fontsize=8)
@@ -147,8 +174,15 @@ def intermediate_figure(trials: list[FrozenTrial], path: Path) -> Path:
             continue
         steps = sorted(t.intermediate_values)
         pruned = t.state == TrialState.PRUNED
-        ax.plot(steps, [t.intermediate_values[s] for s in steps], "--" if pruned else "-",
-                marker="o", ms=3, alpha=0.8, color="tab:gray" if pruned else None)  # fmt: skip
+        ax.plot(
+            steps,
+            [t.intermediate_values[s] for s in steps],
+            "--" if pruned else "-",
+            marker="o",
+            ms=3,
+            alpha=0.8,
+            color="tab:gray" if pruned else None,
+        )
     ax.set_xlabel("training iteration")
     ax.set_ylabel("reported value")
     ax.set_title("evaluations reported to the pruner (dashed gray: pruned)")
@@ -170,8 +204,14 @@ def seeds_figure(comparison: dict[str, Any], path: Path) -> Path:
         mean, half = mean_ci(values)
         ax.plot([i] * len(values), values, "o", alpha=0.5, color="tab:gray")
         if not math.isnan(mean):
-            ax.errorbar([i + 0.12], [mean], yerr=[0 if math.isnan(half) else half], fmt="s",
-                        capsize=6, color="tab:red" if label == "paper" else "tab:green")  # fmt: skip
+            ax.errorbar(
+                [i + 0.12],
+                [mean],
+                yerr=[0 if math.isnan(half) else half],
+                fmt="s",
+                capsize=6,
+                color="tab:red" if label == "paper" else "tab:green",
+            )
     ax.set_xticks([0, 1], ["paper's constants", "best trial's"])
     ax.set_xlim(-0.5, 1.5)
     ax.set_ylabel("tracked clips (per seed; mean ± 95 % CI)")
@@ -189,8 +229,7 @@ def latest_sweep(storage) -> str:
     if not summaries:
         raise RunError("no sweep in this storage yet: run `bench sweep reward_weights` first")
     started = [s for s in summaries if s.datetime_start is not None] or summaries
-    return max(started, key=lambda s: (s.datetime_start is not None, s.datetime_start or 0,
-                                       s._study_id)).study_name  # fmt: skip
+    return max(started, key=lambda s: (s.datetime_start or datetime.min, s._study_id)).study_name
 
 
 def _importances(study: optuna.Study, complete: int) -> tuple[dict[str, float], str]:
@@ -204,13 +243,18 @@ def _importances(study: optuna.Study, complete: int) -> tuple[dict[str, float], 
 
 
 def _fmt(value: float | None, digits: int = 3) -> str:
-    return "–" if value is None or (isinstance(value, float) and math.isnan(value)) else (
-        f"{value:.{digits}g}")  # fmt: skip
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    return f"{value:.{digits}g}"
 
 
-def build_sweep_report(study_name: str | None, out_dir: Path | str | None = None,
-                       storage: str | None = None, seeds: int = 0,
-                       runs_root: Path | None = None) -> Path:  # fmt: skip
+def build_sweep_report(
+    study_name: str | None,
+    out_dir: Path | str | None = None,
+    storage: str | None = None,
+    seeds: int = 0,
+    runs_root: Path | None = None,
+) -> Path:
     """Write ``OUT/sweep.md`` and its PNGs for ``study_name`` (default: the latest sweep).
 
     ``seeds`` > 0 first trains the best and the paper's constants with that many seeds (runs
@@ -235,6 +279,9 @@ def build_sweep_report(study_name: str | None, out_dir: Path | str | None = None
         state = "skipped" if "skipped" in t.user_attrs else t.state.name.lower()
         counts[state] = counts.get(state, 0) + 1
     seconds = sum(float(t.user_attrs.get("seconds") or 0) for t in trials)
+    starts = [t.datetime_start for t in trials if t.datetime_start]
+    ends = [t.datetime_complete for t in trials if t.datetime_complete]
+    span = (max(ends) - min(starts)).total_seconds() if starts and ends else math.nan
     b = setup.base
     lines = [
         f"# Sweep `{setup.definition.name}`: {setup.definition.title}",
@@ -247,7 +294,8 @@ def build_sweep_report(study_name: str | None, out_dir: Path | str | None = None
         + ", ".join(f"{n} {s}" for s, n in sorted(counts.items())),
         f"- objective: tracked clips − {TIE_BREAK} × min(mean CoM error / 1 m, 1) on the "
         f"training clips (one more tracked clip outweighs any error difference)",
-        f"- training time summed over trials: {seconds:.0f} s",
+        f"- wall time from the first trial's start to the last one's end: {span:.0f} s "
+        f"(all workers); trial time summed: {seconds:.0f} s",
         "",
         "## Best trial vs the paper's constants",
         "",
@@ -264,13 +312,23 @@ def build_sweep_report(study_name: str | None, out_dir: Path | str | None = None
         lines += ["", f"*{note}*"]
     lines += ["", "## Optimisation history", ""]
     paper_number = paper_trial.number if paper_trial else None
-    lines.append(_image(history_figure(trials, paper_number, figures / "history.png"), out,
-                        "objective per trial and best so far"))  # fmt: skip
-    lines.append(_image(intermediate_figure(trials, figures / "intermediate.png"), out,
-                        "evaluations reported to the pruner"))  # fmt: skip
+    lines.append(
+        _image(
+            history_figure(trials, paper_number, figures / "history.png"),
+            out,
+            "objective per trial and best so far",
+        )
+    )
+    lines.append(
+        _image(
+            intermediate_figure(trials, figures / "intermediate.png"),
+            out,
+            "evaluations reported to the pruner",
+        )
+    )
     lines += ["", "## Best constants re-trained with several seeds", ""]
-    lines += _seeds_section(setup, best, seeds, runs_root, figures, out)
-    lines += ["", "## Trials", ""] + _trials_table(setup, trials)
+    lines += _seeds_section(study, setup, best, seeds, runs_root, figures, out)
+    lines += ["", "## Trials", "", *_trials_table(setup, trials)]
     path = out / "sweep.md"
     write_atomic(path, "\n".join(lines) + "\n")
     return path
@@ -280,8 +338,9 @@ def _image(path: Path, out: Path, caption: str) -> str:
     return f"![{caption}]({os.path.relpath(path, out)})\n*{caption}*\n"
 
 
-def _best_table(setup: SweepSetup, best: FrozenTrial | None,
-                paper: FrozenTrial | None) -> list[str]:  # fmt: skip
+def _best_table(
+    setup: SweepSetup, best: FrozenTrial | None, paper: FrozenTrial | None
+) -> list[str]:
     if best is None:
         return ["no complete trial yet"]
     lines = [
@@ -290,8 +349,10 @@ def _best_table(setup: SweepSetup, best: FrozenTrial | None,
     ]
     for p in setup.definition.params:
         scale = "log" if p.log else "linear"
-        lines.append(f"| {p.name} (`{p.key.split('.')[-1]}`) | {p.paper:g} | "
-                     f"{best.params[p.name]:.4g} | {p.low:g}–{p.high:g} {scale} |")  # fmt: skip
+        lines.append(
+            f"| {p.name} (`{p.key.split('.')[-1]}`) | {p.paper:g} | "
+            f"{best.params[p.name]:.4g} | {p.low:g}–{p.high:g} {scale} |"
+        )
     for label, key in (("tracked clips", "tracked"), ("mean CoM error (m)", "com_error")):
         here = paper.user_attrs.get(key) if paper else None
         lines.append(f"| {label} | {_fmt(here)} | {_fmt(best.user_attrs.get(key))} | |")
@@ -301,8 +362,15 @@ def _best_table(setup: SweepSetup, best: FrozenTrial | None,
     return lines
 
 
-def _seeds_section(setup: SweepSetup, best: FrozenTrial | None, seeds: int,
-                   runs_root: Path | None, figures: Path, out: Path) -> list[str]:  # fmt: skip
+def _seeds_section(
+    study: optuna.Study,
+    setup: SweepSetup,
+    best: FrozenTrial | None,
+    seeds: int,
+    runs_root: Path | None,
+    figures: Path,
+    out: Path,
+) -> list[str]:
     if best is None:
         return ["no complete trial to re-train"]
     probe = seeds or MAX_STORED_SEEDS
@@ -310,15 +378,18 @@ def _seeds_section(setup: SweepSetup, best: FrozenTrial | None, seeds: int,
     if comparison["paired_seeds"] < 2:
         return [
             f"{comparison['paired_seeds']} seed(s) of both stored: for a confidence interval run "
-            f"`bench sweep report --study {_quote(setup, best)} --seeds-for-best 3`"
+            f"`bench sweep report --study {study.study_name} --seeds-for-best 3`"
         ]
-    lines = ["| seed | paper: tracked | best: tracked | paper run | best run |",
-             "|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| seed | paper: tracked | best: tracked | paper run | best run |",
+        "|---|---|---|---|---|",
+    ]
     for p, b in zip(comparison["paper"], comparison["best"], strict=True):
         if p["tracked"] is None or b["tracked"] is None:
             continue
-        lines.append(f"| {b['seed']} | {p['tracked']} | {b['tracked']} | `{p['run']}` | "
-                     f"`{b['run']}` |")  # fmt: skip
+        lines.append(
+            f"| {b['seed']} | {p['tracked']} | {b['tracked']} | `{p['run']}` | `{b['run']}` |"
+        )
     n = comparison["paired_seeds"]
     lines += [
         "",
@@ -333,10 +404,6 @@ def _seeds_section(setup: SweepSetup, best: FrozenTrial | None, seeds: int,
     return [*lines, "", _image(path, out, "tracked clips per seed, paper vs best")]
 
 
-def _quote(setup: SweepSetup, best: FrozenTrial) -> str:
-    return "NAME"  # the study name contains slashes only; kept generic in the hint
-
-
 def _trials_table(setup: SweepSetup, trials: list[FrozenTrial]) -> list[str]:
     names = [p.name for p in setup.definition.params]
     lines = [
@@ -344,10 +411,12 @@ def _trials_table(setup: SweepSetup, trials: list[FrozenTrial]) -> list[str]:
         "|" + "---|" * (len(names) + 8),
     ]
     for t in trials:
-        state = f"skipped ({t.user_attrs['skipped']})" if "skipped" in t.user_attrs else (
-            t.state.name.lower())  # fmt: skip
-        value = t.value if t.state == TrialState.COMPLETE else (
-            _last(t) if t.intermediate_values else None)  # fmt: skip
+        state = t.state.name.lower()
+        if "skipped" in t.user_attrs:
+            state = f"skipped ({t.user_attrs['skipped']})"
+        value = t.value if t.state == TrialState.COMPLETE else None
+        if value is None and t.intermediate_values:
+            value = _last(t)  # a pruned trial's last reported value
         stopped = t.user_attrs.get("pruned_at", "")
         params = " | ".join(_fmt(t.params.get(n), 4) for n in names)
         lines.append(

@@ -1,0 +1,362 @@
+"""``bench sweep``: an optuna study over a sweep definition, in the registry's storage.
+
+Each trial trains one run with the sampled constants (seed fixed by the definition) in its
+content-addressed directory ``runs/<config hash>/``, reports ``tracked − 0.5·CoM error`` at
+every evaluation so the pruner can stop it, and ends COMPLETE (value from the final
+evaluation) or PRUNED. The study lives beside the F5 grids, with the same heartbeats:
+
+- resume: a killed worker's RUNNING trial goes stale after the grace period, is failed and
+  re-enqueued with its parameters (``RetryHeartbeatStaleTrialCallback``); the retry finds the
+  run directory and continues from its last checkpoint. Rerunning the command continues the
+  study to its target.
+- workers (processes or machines on one ``--storage``) each loop: stop when COMPLETE + PRUNED
+  reaches the target; wait while RUNNING trials would reach it; else ask for a trial. A trial
+  with ``target`` counted trials (COMPLETE, PRUNED, RUNNING) numbered before it is surplus, and
+  one with an earlier counted trial of the same run is a duplicate: both are told FAIL with a
+  ``skipped`` reason and train nothing, so the study never holds two runs of equal params.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import optuna
+import pandas as pd
+from optuna.storages import fail_stale_trials
+from optuna.trial import TrialState
+
+from quadmimic.agents.config import config_hash
+from quadmimic.agents.run_dir import RunDirectory
+from quadmimic.agents.trainer import train
+from quadmimic.assets import file_lock, runs_dir
+from quadmimic.envs.config import ConfigError
+from quadmimic.experiments.registry import (
+    DEFAULT_HEARTBEAT_S,
+    Heartbeat,
+    default_storage_url,
+    open_storage,
+)
+from quadmimic.experiments.sweep_space import SweepSetup, make_setup, objective_value
+from quadmimic.experiments.worker import main_log
+
+COUNTED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
+MAX_FAILURES_IN_ROW = 3  # a trial failing three times running is a bug, not bad luck
+
+
+@dataclass(frozen=True)
+class SweepRequest:
+    """What ``bench sweep NAME`` was asked; None means the definition's default for the preset."""
+
+    name: str = "reward_weights"
+    preset: str = "smoke"
+    trials: int | None = None  # target of COMPLETE + PRUNED trials in the study
+    clips: str | None = None
+    budget: int | None = None  # training iterations per trial
+    storage: str | None = None
+    workers: int = 1  # 0: create the study only (workers elsewhere add the trials)
+    study: str | None = None
+    pruner: str | None = None
+    sampler: str | None = None
+    backend: str = "mujoco"
+    heartbeat_s: int = DEFAULT_HEARTBEAT_S
+
+    def __post_init__(self) -> None:
+        for option, value, least in (
+            ("--trials", self.trials, 1),
+            ("--budget", self.budget, 1),
+            ("--workers", self.workers, 0),
+            ("--heartbeat", self.heartbeat_s, 1),
+        ):
+            if value is not None and value < least:
+                raise ConfigError(f"{option} must be >= {least}, got {value}")
+
+    def setup(self) -> SweepSetup:
+        return make_setup(
+            self.name,
+            self.preset,
+            self.clips,
+            self.budget,
+            self.trials,
+            self.pruner,
+            self.sampler,
+            self.backend,
+        )
+
+
+def open_sweep(request: SweepRequest) -> tuple[optuna.Study, SweepSetup]:
+    """Create (or load) the study; a new one gets the paper's constants as its first trial."""
+    setup = request.setup()
+    study = optuna.create_study(
+        study_name=request.study or setup.default_study_name(),
+        storage=open_storage(request.storage, request.heartbeat_s),
+        load_if_exists=True,
+        direction="maximize",
+        sampler=setup.make_sampler(),
+        pruner=setup.make_pruner(),
+    )
+    stored = study.user_attrs.get("base_key")
+    if stored is None:
+        for key, value in setup.attrs().items():
+            study.set_user_attr(key, value)
+    elif stored != config_hash(setup.base):
+        raise ConfigError(
+            f"study {study.study_name} was created for another clip set, budget or backend; "
+            "pass --study NAME to start a new one"
+        )
+    if setup.definition.paper_first and not study.get_trials(deepcopy=False):
+        # Two creators racing may enqueue it twice: the duplicate guard skips the second.
+        study.enqueue_trial(setup.definition.paper_params(), user_attrs={"paper": True})
+    return study, setup
+
+
+def _states(study: optuna.Study) -> dict[str, int]:
+    trials = study.get_trials(deepcopy=False)
+    counts = {s.name.lower(): 0 for s in TrialState}
+    for t in trials:
+        counts[t.state.name.lower()] += 1
+    counts["skipped"] = sum(
+        1 for t in trials if t.state == TrialState.FAIL and "skipped" in t.user_attrs
+    )
+    counts["fail"] -= counts["skipped"]
+    return counts
+
+
+def _earlier(study: optuna.Study, trial: optuna.Trial) -> list[optuna.trial.FrozenTrial]:
+    return [t for t in study.get_trials(deepcopy=False, states=COUNTED) if t.number < trial.number]
+
+
+def _duplicate_of(study: optuna.Study, trial: optuna.Trial, key: str) -> int | None:
+    return next((t.number for t in _earlier(study, trial) if t.user_attrs.get("run") == key), None)
+
+
+def _ask(study: optuna.Study, setup: SweepSetup) -> optuna.Trial:
+    with warnings.catch_warnings():
+        # Heartbeats are recorded by our own thread (registry.Heartbeat), not Study.optimize's.
+        warnings.filterwarnings("ignore", message="Heartbeat of storage")
+        trial = study.ask(fixed_distributions=setup.definition.distributions())
+    study._storage.record_heartbeat(trial._trial_id)
+    return trial
+
+
+class _Reporter:
+    """The evaluation callback: reports each evaluation's value; True stops a pruned trial."""
+
+    def __init__(self, trial: optuna.Trial):
+        self.trial, self.pruned_at = trial, None
+
+    def __call__(self, iteration: int, row: dict[str, Any]) -> bool:
+        tracked = row.get("eval/tracked")
+        if tracked is None or (isinstance(tracked, float) and math.isnan(tracked)):
+            return False  # not an evaluation iteration
+        self.trial.report(objective_value(tracked, row.get("eval/com_error")), iteration)
+        if self.trial.should_prune():
+            self.pruned_at = iteration
+            return True
+        return False
+
+
+def _final(run: RunDirectory) -> dict[str, Any]:
+    path = run.eval_dir / "final.json"
+    if not path.exists():  # finished but killed before its final evaluation was written
+        from quadmimic.agents.eval_run import evaluate_run
+
+        evaluate_run(run, tag="final")
+    return json.loads(path.read_text())
+
+
+def run_trial(trial: optuna.Trial, setup: SweepSetup, runs_root: Path) -> dict[str, Any]:
+    """Train (resume, reuse) the trial's run; raises ``optuna.TrialPruned`` if pruned."""
+    config = setup.config(trial.params)
+    key = config_hash(config)
+    run = RunDirectory(runs_root / key)
+    reporter = _Reporter(trial)
+    with file_lock(runs_root / ".locks" / f"{key}.lock"):
+        finished = run.status().get("state") == "finished"
+        if run.metrics_path.exists():
+            # A retried or reused run: replay its stored evaluations (those train() keeps).
+            last = math.inf if finished else (run.latest_checkpoint() or 0)
+            for row in pd.read_csv(run.metrics_path).to_dict("records"):
+                if row["iteration"] <= last and reporter(int(row["iteration"]), row):
+                    break
+        if reporter.pruned_at is None and not finished:
+            train(config, run.path, resume=run.exists(), progress=False, on_iteration=reporter)
+        if reporter.pruned_at is not None:
+            trial.set_user_attr("pruned_at", reporter.pruned_at)
+            raise optuna.TrialPruned(f"pruned at iteration {reporter.pruned_at}")
+        final = _final(run)
+    return {
+        "tracked": int(final["eval/tracked"]),
+        "clips": int(final["eval/clips"]),
+        "com_error": float(final["eval/com_error"]),
+    }
+
+
+def _params_text(params: dict[str, float]) -> str:
+    return " ".join(f"{k}={v:.3g}" for k, v in params.items())
+
+
+def _skip(study: optuna.Study, trial: optuna.Trial, reason: str, log, who: str) -> str:
+    trial.set_user_attr("skipped", reason)
+    study.tell(trial, state=TrialState.FAIL)
+    log(f"{who}: trial {trial.number} skipped ({reason})")
+    return "skipped"
+
+
+def _one_trial(
+    study: optuna.Study, setup: SweepSetup, trial: optuna.Trial, runs_root: Path, who: str, log
+) -> str:
+    """Run one asked trial to its end; returns the outcome (complete, pruned, skipped)."""
+    began = time.perf_counter()
+    key = config_hash(setup.config(trial.params))
+    trial.set_user_attr("run", key)
+    trial.set_user_attr("worker", who)
+    if len(_earlier(study, trial)) >= setup.trials:
+        return _skip(study, trial, "surplus: other workers reached the target", log, who)
+    duplicate = _duplicate_of(study, trial, key)
+    if duplicate is not None:
+        return _skip(study, trial, f"duplicate of trial {duplicate}", log, who)
+    log(f"{who}: trial {trial.number} {_params_text(trial.params)} (run {key})")
+    try:
+        result = run_trial(trial, setup, runs_root)
+    except optuna.TrialPruned as exc:
+        trial.set_user_attr("seconds", time.perf_counter() - began)
+        study.tell(trial, state=TrialState.PRUNED)
+        log(f"{who}: trial {trial.number} {exc} ({time.perf_counter() - began:.1f} s)")
+        return "pruned"
+    # Checked again at the end: two workers may have popped equal params at the same moment.
+    duplicate = _duplicate_of(study, trial, key)
+    if duplicate is not None:
+        return _skip(study, trial, f"duplicate of trial {duplicate}", log, who)
+    for name, value in result.items():
+        trial.set_user_attr(name, value)
+    trial.set_user_attr("seconds", time.perf_counter() - began)
+    value = objective_value(result["tracked"], result["com_error"])
+    study.tell(trial, value)
+    log(
+        f"{who}: trial {trial.number} tracked {result['tracked']}/{result['clips']}, "
+        f"CoM error {result['com_error']:.3f} m → {value:.3f} ({time.perf_counter() - began:.1f} s)"
+    )
+    return "complete"
+
+
+def work(
+    study: optuna.Study,
+    setup: SweepSetup,
+    runs_root: Path | None = None,
+    poll_s: float = 1.0,
+    log=main_log,
+) -> dict[str, int]:
+    """Add trials to ``study`` until COMPLETE + PRUNED reaches the target; returns counts."""
+    runs_root = Path(runs_root or runs_dir())
+    who = f"worker {socket.gethostname()}:{os.getpid()}"
+    done = {"complete": 0, "pruned": 0, "failed": 0, "skipped": 0}
+    failures = 0
+    while True:
+        fail_stale_trials(study)
+        counts = _states(study)
+        finished = counts["complete"] + counts["pruned"]
+        if finished >= setup.trials:
+            return done
+        if finished + counts["running"] >= setup.trials:
+            time.sleep(poll_s)  # others' trials would reach the target, unless one dies
+            continue
+        trial = _ask(study, setup)
+        with Heartbeat(study._storage, trial._trial_id):
+            try:
+                done[_one_trial(study, setup, trial, runs_root, who, log)] += 1
+                failures = 0
+            except optuna.exceptions.UpdateFinishedTrialError:
+                # Another worker saw no heartbeat for the grace period and failed (and
+                # re-enqueued) this trial; the retry reuses the run this worker trained.
+                log(f"{who}: trial {trial.number} was failed as stale meanwhile; retried")
+            except Exception as exc:  # one failing trial must not take the worker down
+                with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
+                    trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
+                    study.tell(trial, state=TrialState.FAIL)
+                done["failed"] += 1
+                failures += 1
+                log(f"{who}: trial {trial.number} failed: {type(exc).__name__}: {exc}")
+                if failures >= MAX_FAILURES_IN_ROW:
+                    raise
+
+
+def worker_args(request: SweepRequest, study: optuna.Study, setup: SweepSetup) -> list[str]:
+    """The ``bench sweep`` arguments of one local worker process (everything resolved)."""
+    options = {
+        "--preset": setup.preset,
+        "--clips": setup.base.clips,
+        "--budget": setup.base.iterations,
+        "--trials": setup.trials,
+        "--storage": request.storage or default_storage_url(),
+        "--study": study.study_name,
+        "--pruner": setup.pruner,
+        "--sampler": setup.sampler,
+        "--backend": setup.base.backend,
+        "--heartbeat": request.heartbeat_s,
+        "--workers": 1,
+    }
+    return [request.name, *(str(x) for item in options.items() for x in item)]
+
+
+def run_sweep(request: SweepRequest, runs_root: Path | None = None, log=main_log) -> dict:
+    """Run (or continue) a sweep to its target; with ``workers`` > 1 as that many processes."""
+    began = time.perf_counter()
+    study, setup = open_sweep(request)
+    log(
+        f"sweep {study.study_name}: target {setup.trials} trials, {request.workers} worker(s), "
+        f"{setup.base.iterations} iterations each on {setup.base.clips!r}, "
+        f"pruner {setup.pruner}, sampler {setup.sampler}"
+    )
+    worked: dict[str, Any] = {}
+    if request.workers == 1:
+        worked = work(study, setup, runs_root, log=log)
+    elif request.workers > 1:
+        command = [sys.executable, "-m", "quadmimic.benchmark.cli", "sweep"]
+        args = worker_args(request, study, setup)
+        # Their per-trial lines go to stderr; the summary printed is this process's.
+        procs = [
+            subprocess.Popen([*command, *args], stdout=subprocess.DEVNULL)
+            for _ in range(request.workers)
+        ]
+        worked = {"worker_exit_codes": [p.wait() for p in procs]}
+    result = summarize(study, setup)
+    result["worked"] = worked
+    result["wall_s"] = round(time.perf_counter() - began, 1)
+    return result
+
+
+def _trial_summary(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
+    keys = ("tracked", "clips", "com_error", "seconds", "run")
+    return {
+        "number": t.number,
+        "value": t.value,
+        "params": dict(t.params),
+        **{k: t.user_attrs.get(k) for k in keys},
+    }
+
+
+def summarize(study: optuna.Study, setup: SweepSetup) -> dict[str, Any]:
+    """Trials per state, the best trial and the paper's trial (if complete)."""
+    complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    paper = setup.definition.paper_params()
+    paper_trial = next((t for t in complete if t.params == paper), None)
+    return {
+        "study": study.study_name,
+        "target": setup.trials,
+        "iterations": setup.base.iterations,
+        "clips": setup.base.clips,
+        "states": _states(study),
+        "best": _trial_summary(study.best_trial) if complete else None,
+        "paper": _trial_summary(paper_trial) if paper_trial else None,
+    }
