@@ -44,7 +44,13 @@ class Section:
         self.lines += [f"![{caption}]({os.path.relpath(path, self.out)})", f"*{caption}*", ""]
 
     def link(self, path: Path) -> str:
-        return f"[{path.name}]({os.path.relpath(path, self.out)})"
+        """A relative link when the report sits in the data directory; otherwise (a report
+        copied elsewhere, e.g. ``reports/examples``) the file's place in the data directory."""
+        home = Path(data_home()).resolve()
+        path = Path(path).resolve()
+        if self.out.resolve().is_relative_to(home) or not path.is_relative_to(home):
+            return f"[{path.name}]({os.path.relpath(path, self.out.resolve())})"
+        return f"`$QUADMIMIC_HOME/{path.relative_to(home)}`"
 
     def variants(self) -> dict[str, list[CellResult]]:
         out: dict[str, list[CellResult]] = {}
