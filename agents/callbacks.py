@@ -29,6 +29,7 @@ TRAIN_KEYS = (
     "train/clip_fraction",
     "train/explained_variance",
     "train/std",
+    "train/learning_rate",
 )
 EVAL_KEYS = ("eval/clips", "eval/survived", "eval/tracked", "eval/com_error", "eval/seconds")
 
@@ -142,6 +143,10 @@ class IterationCallback(BaseCallback):
                     row[key] = float(np.mean([e[key] for e in self.episodes]))
         logged = self.model.logger.name_to_value
         row.update({k: float(logged[k]) for k in TRAIN_KEYS if k in logged})
+        schedule = getattr(self.model.lr_schedule, "value_schedule", self.model.lr_schedule)
+        if hasattr(schedule, "update") and "train/approx_kl" in logged:
+            row["train/learning_rate"] = schedule.rate  # the rate this update used
+            schedule.update(float(logged["train/approx_kl"]))
         if self.iteration % self.config.eval.interval == 0:
             eval_start = time.perf_counter()
             row.update(self.evaluate(self.iteration))

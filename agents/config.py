@@ -53,7 +53,11 @@ class PPOConfig:
     n_steps: int = 32
     batch_size: int = 800
     n_epochs: int = 5
-    learning_rate: float = 3e-4
+    learning_rate: float = 3e-4  # the initial rate when adaptive
+    # "adaptive_kl" (rsl_rl's rule): after each update, lr ÷ 1.5 if the KL exceeded
+    # 2 × desired_kl, × 1.5 if it stayed under desired_kl / 2, within [1e-5, 1e-2].
+    learning_rate_schedule: Literal["constant", "adaptive_kl"] = "adaptive_kl"
+    desired_kl: float = 0.01
     gamma: float = 0.95
     gae_lambda: float = 0.95
     clip_range: float = 0.2
@@ -83,6 +87,7 @@ class PPOConfig:
         _require(
             self.target_kl is None or self.target_kl > 0, "ppo.target_kl must be > 0 or None"
         )
+        _require(self.desired_kl > 0, f"ppo.desired_kl must be > 0, got {self.desired_kl}")
 
 
 @dataclass(frozen=True)

@@ -37,12 +37,42 @@ def wrap_env(venv: VecEnv, config: TrainConfig) -> VecEnv:
     )
 
 
+class AdaptiveKLRate:
+    """A learning-rate "schedule" that SB3 calls each update and a callback adapts.
+
+    SB3 sets the optimizer's rate from ``lr_schedule(progress)`` at the start of every
+    ``train()``; :meth:`update` moves the rate from the KL that update reached, as rsl_rl
+    does. It is saved with the model (SB3 pickles the schedule), so a resumed run continues
+    with the rate it had.
+    """
+
+    MIN_RATE, MAX_RATE, FACTOR = 1e-5, 1e-2, 1.5
+
+    def __init__(self, initial: float, desired_kl: float):
+        self.rate = float(initial)
+        self.desired_kl = float(desired_kl)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.rate
+
+    def update(self, approx_kl: float) -> None:
+        if approx_kl > 2.0 * self.desired_kl:
+            self.rate = max(self.rate / self.FACTOR, self.MIN_RATE)
+        elif approx_kl < 0.5 * self.desired_kl:
+            self.rate = min(self.rate * self.FACTOR, self.MAX_RATE)
+
+
 def build_ppo(config: TrainConfig, venv: VecEnv) -> PPO:
     ppo = config.ppo
+    rate = (
+        AdaptiveKLRate(ppo.learning_rate, ppo.desired_kl)
+        if ppo.learning_rate_schedule == "adaptive_kl"
+        else ppo.learning_rate
+    )
     return PPO(
         "MlpPolicy",
         venv,
-        learning_rate=ppo.learning_rate,
+        learning_rate=rate,
         n_steps=ppo.n_steps,
         batch_size=ppo.batch_size,
         n_epochs=ppo.n_epochs,
