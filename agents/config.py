@@ -6,19 +6,21 @@ PPO settings, the clip sampler and the evaluation. A run directory stores it as 
 file only has to say what differs from the defaults.
 
 PPO settings: the paper fixes [256, 256] LeakyReLU networks, entropy coefficient 1e-4 and 100
-environments at 50 Hz; the others are ours, chosen by measurement on this 2-core machine (see
-``bench perf learn`` and README "Results"):
-- ``n_steps`` 32 → 3,200 samples per iteration with 100 envs; AMS's K = 200 iterations is then
-  640 k env steps, a few minutes here.
-- ``n_epochs`` 5 and ``batch_size`` 800 (4 minibatches): SB3's defaults (10 epochs of 64)
-  spend ~200 µs of learner time per env step, more than the physics; 5 × 800 costs a small
-  fraction of that per sample for the same learning speed on the trot benchmark.
-- ``gamma`` 0.95: imitation rewards are dense and per-step (the reward needs no long
-  horizon); 0.95 (a 1 s horizon at 50 Hz) learned the trot faster than 0.99.
-- ``log_std_init`` −1.0 (σ ≈ 0.37 rad): exploration on the scale of a joint's gait swing.
-- observations normalised by running mean/variance (SB3 ``VecNormalize``), because the CoM
-  in the origin frame and joint velocities differ by orders of magnitude.
-- ``torch_threads`` 1: on a loaded 2-core machine 2 threads can be 7–10× slower.
+environments at 50 Hz; the others are ours. Measured on this 2-core machine (``bench perf
+learn``, README "Results"):
+- ``n_epochs`` 5 × ``batch_size`` 800 (4 minibatches of the 3,200 samples an iteration gives
+  with ``n_steps`` 32 × 100 envs): the learner costs ×6 less per env step than SB3's
+  default 10 × 64, and the 0.5 m/s trot benchmark is reached in under 1 M env steps.
+- ``learning_rate_schedule`` ``adaptive_kl`` (target KL 0.01, from 3e-4): with a constant
+  3e-4 a 60 min AMS run on the ``nightly`` clips let the KL of an update climb to 1–7 as the
+  policy's σ shrank to 0.05, and clips surviving the evaluation fell from 11/19 to 2/19.
+- ``torch_threads`` 1: with the other core busy, 2 threads made the update 2.1× slower
+  (322 vs 153 µs per env step); on an idle machine they made it 1.5× faster (51 vs 74 µs)
+  but training no faster end to end (5,435 vs 5,486 steps/s: the rollout shares the cores).
+- observations normalised by running mean and variance (SB3 ``VecNormalize``): the CoM in
+  the origin frame and joint velocities differ by orders of magnitude.
+Not tuned here (common PPO values for dense per-step imitation rewards): ``gamma`` =
+``gae_lambda`` = 0.95, ``clip_range`` 0.2, ``log_std_init`` −1 (σ ≈ 0.37 rad).
 """
 
 from __future__ import annotations
