@@ -104,12 +104,18 @@ class Heartbeat:
         self._thread.join()
 
 
+def trial_state_counts(study: optuna.Study) -> dict[str, int]:
+    """Trials per state (lower-case state names), zeros included."""
+    counts = {state.name.lower(): 0 for state in TrialState}
+    for t in study.get_trials(deepcopy=False):
+        counts[t.state.name.lower()] += 1
+    return counts
+
+
 def grid_state(study: optuna.Study) -> dict[str, int]:
     """Trials per state, and cells (distinct keys) done."""
     trials = study.get_trials(deepcopy=False)
-    counts = {state.name.lower(): 0 for state in TrialState}
-    for t in trials:
-        counts[t.state.name.lower()] += 1
+    counts = trial_state_counts(study)
     counts["cells_done"] = len(
         {t.user_attrs.get(KEY_ATTR) for t in trials if t.state == TrialState.COMPLETE}
     )

@@ -46,6 +46,7 @@ from quadmimic.experiments.registry import (
     Heartbeat,
     default_storage_url,
     open_storage,
+    trial_state_counts,
 )
 from quadmimic.experiments.sweep_space import SweepSetup, make_setup, objective_value
 from quadmimic.experiments.worker import main_log
@@ -122,9 +123,7 @@ def open_sweep(request: SweepRequest) -> tuple[optuna.Study, SweepSetup]:
 
 def _states(study: optuna.Study) -> dict[str, int]:
     trials = study.get_trials(deepcopy=False)
-    counts = {s.name.lower(): 0 for s in TrialState}
-    for t in trials:
-        counts[t.state.name.lower()] += 1
+    counts = trial_state_counts(study)
     counts["skipped"] = sum(
         1 for t in trials if t.state == TrialState.FAIL and "skipped" in t.user_attrs
     )

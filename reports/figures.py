@@ -20,7 +20,8 @@ COLORS = ["tab:green", "tab:red", "tab:purple", "tab:orange", "tab:brown", "tab:
 FRICTION_COLORS = {0.3: "tab:red", 0.8: "tab:green", 1.5: "tab:blue"}
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write as PNG and close ``fig``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -80,7 +81,7 @@ def training_curves(
     bottom.set_ylabel("failed clips (evaluation)")
     bottom.set_xlabel("policy iteration")
     bottom.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _com_of(rollout: dict) -> np.ndarray:
@@ -120,7 +121,7 @@ def com_height(
         ax.set_ylabel("CoM height (m)")
         ax.legend(fontsize=7)
     axes[-1, 0].set_xlabel("time (s)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def friction_tracking(curves: Sequence[tuple[str, float, str, dict]], motions, path: Path) -> Path:
@@ -151,7 +152,7 @@ def friction_tracking(curves: Sequence[tuple[str, float, str, dict]], motions, p
     path_ax.set_xlabel("x (m)")
     path_ax.set_ylabel("y (m)")
     path_ax.set_title("CoM path; circles: where each episode ended", fontsize=9)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def success_by_type(table: pd.DataFrame, path: Path, title: str) -> Path:
@@ -166,4 +167,4 @@ def success_by_type(table: pd.DataFrame, path: Path, title: str) -> Path:
     ax.set_ylabel("share of clips")
     ax.set_title(title, fontsize=10)
     ax.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -37,6 +37,7 @@ from quadmimic.experiments.sweep_space import (
     setup_from_attrs,
 )
 from quadmimic.experiments.worker import main_log
+from quadmimic.reports.figures import save_figure
 from quadmimic.reports.results import format_ci, mean_ci
 
 MAX_STORED_SEEDS = 10  # seeds probed for stored re-trained runs when none are trained here
@@ -114,14 +115,6 @@ def compare_with_paper(
 
 
 # -- figures -----------------------------------------------------------------------------------
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
 def history_figure(trials: list[FrozenTrial], paper_number: int | None, path: Path) -> Path:
     """Objective per trial (pruned: their last reported value) and the best so far."""
     fig, ax = plt.subplots(figsize=(7, 3.8))
@@ -159,7 +152,7 @@ def history_figure(trials: list[FrozenTrial], paper_number: int | None, path: Pa
     ax.set_ylabel(f"tracked clips − {TIE_BREAK}·CoM error")
     ax.set_title("optimisation history")
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _last(trial: FrozenTrial) -> float:
@@ -186,7 +179,7 @@ def intermediate_figure(trials: list[FrozenTrial], path: Path) -> Path:
     ax.set_xlabel("training iteration")
     ax.set_ylabel("reported value")
     ax.set_title("evaluations reported to the pruner (dashed gray: pruned)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def importance_figure(importances: dict[str, float], path: Path) -> Path:
@@ -194,7 +187,7 @@ def importance_figure(importances: dict[str, float], path: Path) -> Path:
     names = list(importances)[::-1]
     ax.barh(names, [importances[n] for n in names], color="tab:blue")
     ax.set_xlabel("importance (PED-ANOVA, normalised)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def seeds_figure(comparison: dict[str, Any], path: Path) -> Path:
@@ -215,7 +208,7 @@ def seeds_figure(comparison: dict[str, Any], path: Path) -> Path:
     ax.set_xticks([0, 1], ["paper's constants", "best trial's"])
     ax.set_xlim(-0.5, 1.5)
     ax.set_ylabel("tracked clips (per seed; mean ± 95 % CI)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 # -- the report --------------------------------------------------------------------------------
