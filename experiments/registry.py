@@ -19,7 +19,7 @@ import optuna
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import TrialState
 
-from quadmimic.assets import data_home
+from quadmimic.assets import data_home, file_lock
 from quadmimic.experiments.cells import Cell
 
 CELL_ATTR = "cell"
@@ -70,7 +70,21 @@ def create_grid(storage: RDBStorage, name: str, cells: Iterable[Cell]) -> optuna
 
 
 def claim(study: optuna.Study) -> optuna.Trial | None:
-    """Atomically take one waiting trial (the same guarded update ``Study.ask`` uses)."""
+    """Atomically take one waiting trial (the same guarded update ``Study.ask`` uses).
+
+    PostgreSQL makes the update atomic with a row lock; SQLite has no ``SELECT … FOR
+    UPDATE``, so two processes could both see a trial waiting and both take it (seen in
+    CI): on SQLite, claims are serialised by a file lock beside the database.
+    """
+    backend = getattr(study._storage, "_backend", study._storage)  # optuna wraps RDB in a cache
+    url = str(getattr(backend, "url", ""))
+    if url.startswith("sqlite:///"):
+        with file_lock(Path(url[len("sqlite:///") :] + ".claim.lock")):
+            return _claim(study)
+    return _claim(study)
+
+
+def _claim(study: optuna.Study) -> optuna.Trial | None:
     storage = study._storage
     for frozen in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
         try:
