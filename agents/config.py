@@ -38,14 +38,10 @@ from quadmimic.envs.config import (
     from_dict,
     keys,
     override,
+    require,
     to_dict,
 )
 from quadmimic.envs.registry import ENVIRONMENTS, default_config
-
-
-def _require(condition: bool, message: str) -> None:
-    if not condition:
-        raise ConfigError(message)
 
 
 @dataclass(frozen=True)
@@ -71,25 +67,25 @@ class PPOConfig:
     normalize_observations: bool = True
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             len(self.net_arch) >= 1 and all(n >= 1 for n in self.net_arch),
             f"ppo.net_arch must be positive layer sizes, got {self.net_arch}",
         )
         for name in ("n_steps", "batch_size", "n_epochs"):
-            _require(getattr(self, name) >= 1, f"ppo.{name} must be >= 1")
-        _require(self.n_steps >= 2, "ppo.n_steps must be >= 2 (GAE needs a next value)")
+            require(getattr(self, name) >= 1, f"ppo.{name} must be >= 1")
+        require(self.n_steps >= 2, "ppo.n_steps must be >= 2 (GAE needs a next value)")
         for name in ("learning_rate", "clip_range", "max_grad_norm"):
             value = getattr(self, name)
-            _require(math.isfinite(value) and value > 0, f"ppo.{name} must be > 0, got {value}")
+            require(math.isfinite(value) and value > 0, f"ppo.{name} must be > 0, got {value}")
         for name in ("gamma", "gae_lambda"):
             value = getattr(self, name)
-            _require(0.0 < value <= 1.0, f"ppo.{name} must be in (0, 1], got {value}")
-        _require(self.ent_coef >= 0 and self.vf_coef >= 0, "ppo.ent_coef/vf_coef must be >= 0")
-        _require(math.isfinite(self.log_std_init), "ppo.log_std_init must be finite")
-        _require(
+            require(0.0 < value <= 1.0, f"ppo.{name} must be in (0, 1], got {value}")
+        require(self.ent_coef >= 0 and self.vf_coef >= 0, "ppo.ent_coef/vf_coef must be >= 0")
+        require(math.isfinite(self.log_std_init), "ppo.log_std_init must be finite")
+        require(
             self.target_kl is None or self.target_kl > 0, "ppo.target_kl must be > 0 or None"
         )
-        _require(self.desired_kl > 0, f"ppo.desired_kl must be > 0, got {self.desired_kl}")
+        require(self.desired_kl > 0, f"ppo.desired_kl must be > 0, got {self.desired_kl}")
 
 
 @dataclass(frozen=True)
@@ -102,12 +98,12 @@ class SamplerConfig:
     min_weight: float = 0.05  # prioritized: weight floor so solved clips stay in the mix
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             0.0 <= self.unsuccessful_share <= 1.0,
             f"sampler.unsuccessful_share must be in [0, 1], got {self.unsuccessful_share}",
         )
-        _require(0.0 <= self.failure_decay < 1.0, "sampler.failure_decay must be in [0, 1)")
-        _require(self.min_weight > 0.0, "sampler.min_weight must be > 0")
+        require(0.0 <= self.failure_decay < 1.0, "sampler.failure_decay must be in [0, 1)")
+        require(self.min_weight > 0.0, "sampler.min_weight must be > 0")
 
 
 @dataclass(frozen=True)
@@ -128,10 +124,10 @@ class EvalConfig:
     max_envs: int = 128  # envs stepped at once; more clips run in waves
 
     def __post_init__(self) -> None:
-        _require(self.interval >= 1, f"eval.interval must be >= 1, got {self.interval}")
+        require(self.interval >= 1, f"eval.interval must be >= 1, got {self.interval}")
         for name in ("com_threshold", "orientation_threshold", "feet_threshold"):
-            _require(getattr(self, name) > 0, f"eval.{name} must be > 0")
-        _require(self.max_envs >= 1, "eval.max_envs must be >= 1")
+            require(getattr(self, name) > 0, f"eval.{name} must be > 0")
+        require(self.max_envs >= 1, "eval.max_envs must be >= 1")
 
 
 @dataclass(frozen=True)
@@ -153,16 +149,16 @@ class TrainConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
 
     def __post_init__(self) -> None:
-        _require(
+        require(
             self.env in ENVIRONMENTS,
             f"env must be one of {sorted(ENVIRONMENTS)}, got {self.env!r}",
         )
-        _require(bool(self.clips), "clips must name a clip set")
-        _require(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
-        _require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
-        _require(self.torch_threads >= 1, "torch_threads must be >= 1")
-        _require(self.checkpoint_every >= 1, "checkpoint_every must be >= 1")
-        _require(
+        require(bool(self.clips), "clips must name a clip set")
+        require(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
+        require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
+        require(self.torch_threads >= 1, "torch_threads must be >= 1")
+        require(self.checkpoint_every >= 1, "checkpoint_every must be >= 1")
+        require(
             self.ppo.batch_size <= self.ppo.n_steps * self.num_envs,
             f"ppo.batch_size ({self.ppo.batch_size}) exceeds the samples per iteration "
             f"(ppo.n_steps × num_envs = {self.ppo.n_steps * self.num_envs})",

@@ -23,9 +23,32 @@ class ConfigError(ValueError):
     """A configuration key or value is wrong."""
 
 
-def _require(condition: bool, message: str) -> None:
+def require(condition: bool, message: str, error: type[ValueError] = ConfigError) -> None:
+    """Raise ``error(message)`` unless ``condition``: the one check every frozen config uses."""
     if not condition:
-        raise ConfigError(message)
+        raise error(message)
+
+
+def require_numbers(
+    where: str,
+    values: Mapping[str, Any],
+    *,
+    minimum: float | None = None,
+    error: type[ValueError] = ConfigError,
+) -> None:
+    """Every value must be a finite int or float (not a bool), and >= ``minimum`` if given.
+
+    ``where`` prefixes the message, e.g. ``RetargetConfig: cutoff_hz must be a number``.
+    """
+    for key, value in values.items():
+        require(
+            not isinstance(value, bool) and isinstance(value, (int, float)),
+            f"{where}: {key} must be a number, got {value!r}",
+            error,
+        )
+        require(math.isfinite(value), f"{where}: {key} must be finite, got {value}", error)
+        if minimum is not None:
+            require(value >= minimum, f"{where}: {key} must be >= {minimum}, got {value}", error)
 
 
 @dataclass(frozen=True)
@@ -42,7 +65,7 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            _require(
+            require(
                 math.isfinite(value) and value >= 0.0, f"reward.{f.name} must be >= 0, got {value}"
             )
 
@@ -73,29 +96,29 @@ class SimConfig:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            _require(math.isfinite(value), f"sim.{f.name} must be finite, got {value}")
-        _require(
+            require(math.isfinite(value), f"sim.{f.name} must be finite, got {value}")
+        require(
             0.0 < self.timestep <= 0.01, f"sim.timestep must be in (0, 0.01], got {self.timestep}"
         )
         ratio = self.control_dt / self.timestep
-        _require(
+        require(
             self.control_dt > 0 and abs(ratio - round(ratio)) < 1e-6,
             f"sim.control_dt ({self.control_dt}) must be a multiple of "
             f"sim.timestep ({self.timestep})",
         )
-        _require(
+        require(
             0.0 < self.friction <= 10.0, f"sim.friction must be in (0, 10], got {self.friction}"
         )
-        _require(
+        require(
             self.kp > 0 and self.kd >= 0,
             f"sim.kp must be > 0 and sim.kd >= 0, got {self.kp}, {self.kd}",
         )
-        _require(
+        require(
             self.contact_timeconst >= 2.0 * self.timestep - 1e-12,
             f"sim.contact_timeconst ({self.contact_timeconst}) must be >= 2 x sim.timestep "
             f"({self.timestep}) for a stable contact; raise it together with the timestep",
         )
-        _require(self.num_threads >= 1, f"sim.num_threads must be >= 1, got {self.num_threads}")
+        require(self.num_threads >= 1, f"sim.num_threads must be >= 1, got {self.num_threads}")
 
     @property
     def substeps(self) -> int:
@@ -117,23 +140,23 @@ class TaskConfig:
 
     def __post_init__(self) -> None:
         offsets = self.reference_offsets
-        _require(len(offsets) >= 1, "reference_offsets must name at least one offset")
-        _require(
+        require(len(offsets) >= 1, "reference_offsets must name at least one offset")
+        require(
             all(math.isfinite(o) for o in offsets), f"reference_offsets must be finite: {offsets}"
         )
-        _require(
+        require(
             list(offsets) == sorted(set(offsets)),
             f"reference_offsets must be increasing: {offsets}",
         )
-        _require(
+        require(
             self.action_mode in ("nominal", "reference"),
             f"action_mode must be 'nominal' or 'reference', got {self.action_mode!r}",
         )
-        _require(
+        require(
             self.action_filter_window >= 1,
             f"action_filter_window must be >= 1, got {self.action_filter_window}",
         )
-        _require(
+        require(
             self.episode_length_s > 0, f"episode_length_s must be > 0, got {self.episode_length_s}"
         )
 
@@ -165,7 +188,7 @@ def from_dict(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:
             raise ConfigError(_unknown(prefix + key, [prefix + n for n in names]))
         hint = hints[key]
         if dataclasses.is_dataclass(hint):
-            _require(isinstance(value, Mapping), f"{prefix}{key} must be a mapping")
+            require(isinstance(value, Mapping), f"{prefix}{key} must be a mapping")
             kwargs[key] = from_dict(hint, value, f"{prefix}{key}.")
         else:
             kwargs[key] = _coerce(prefix + key, hint, value)
@@ -184,7 +207,7 @@ def parse_overrides(items: list[str]) -> dict[str, str]:
     out = {}
     for item in items:
         key, sep, value = item.partition("=")
-        _require(bool(sep) and bool(key), f"override {item!r} is not of the form key=value")
+        require(bool(sep) and bool(key), f"override {item!r} is not of the form key=value")
         out[key.strip()] = value.strip()
     return out
 
@@ -239,7 +262,7 @@ def _coerce(key: str, hint: Any, value: Any) -> Any:
     try:
         if origin is Literal:
             choices = get_args(hint)
-            _require(value in choices, f"{key} must be one of {choices}, got {value!r}")
+            require(value in choices, f"{key} must be one of {choices}, got {value!r}")
             return value
         if origin is tuple:
             items = value
@@ -251,26 +274,26 @@ def _coerce(key: str, hint: Any, value: Any) -> Any:
         if origin in (typing.Union, types.UnionType):
             options = [a for a in get_args(hint) if a is not type(None)]
             if value is None or (isinstance(value, str) and value.lower() == "none"):
-                _require(type(None) in get_args(hint), f"{key} may not be None")
+                require(type(None) in get_args(hint), f"{key} may not be None")
                 return None
             return _coerce(key, options[0], value)
         if hint is bool:
             if isinstance(value, str):
                 lowered = value.lower()
-                _require(
+                require(
                     lowered in ("true", "false", "1", "0", "yes", "no"),
                     f"{key} must be a boolean, got {value!r}",
                 )
                 return lowered in ("true", "1", "yes")
-            _require(isinstance(value, bool), f"{key} must be a boolean, got {value!r}")
+            require(isinstance(value, bool), f"{key} must be a boolean, got {value!r}")
             return value
         if hint is int:
-            _require(not isinstance(value, bool), f"{key} must be an integer, got {value!r}")
+            require(not isinstance(value, bool), f"{key} must be an integer, got {value!r}")
             as_float = float(value)
-            _require(as_float.is_integer(), f"{key} must be an integer, got {value!r}")
+            require(as_float.is_integer(), f"{key} must be an integer, got {value!r}")
             return int(as_float)
         if hint is float:
-            _require(not isinstance(value, bool), f"{key} must be a number, got {value!r}")
+            require(not isinstance(value, bool), f"{key} must be a number, got {value!r}")
             return float(value)
         if hint is str:
             return str(value)

@@ -63,22 +63,34 @@ class RobotDescription:
         return float(self.trunk_mass + self.link_mass.sum())
 
 
-@dataclass
-class _Link:
+@dataclass(frozen=True)
+class UrdfVisual:
+    """A mesh visual of a link: file, origin in the link frame, scale."""
+
+    mesh: Path
+    xyz: np.ndarray
+    rpy: np.ndarray
+    scale: np.ndarray
+
+
+@dataclass(frozen=True)
+class UrdfLink:
     mass: float
-    com: np.ndarray
-    sphere_radius: float | None
+    com: np.ndarray  # (3,) in the link frame
+    sphere_radius: float | None  # of its sphere collision, if it has one
+    visuals: tuple[UrdfVisual, ...] = ()  # mesh visuals only: boxes and spheres are skipped
 
 
-@dataclass
-class _Joint:
+@dataclass(frozen=True)
+class UrdfJoint:
     name: str
     kind: str
     parent: str
     child: str
-    origin: np.ndarray
-    frame: np.ndarray
-    axis: np.ndarray
+    origin: np.ndarray  # (3,) in the parent link frame
+    rpy: np.ndarray  # (3,) URDF roll-pitch-yaw of the joint frame
+    frame: np.ndarray  # (3, 3) the same rotation as a matrix
+    axis: np.ndarray  # (3,) in the joint frame
     lower: float
     upper: float
     effort: float
@@ -88,39 +100,63 @@ def _vec(text: str | None, default: str = "0 0 0") -> np.ndarray:
     return np.array([float(v) for v in (text or default).split()])
 
 
-def _parse(path: Path) -> tuple[dict[str, _Link], dict[str, _Joint]]:
+def _origin(element) -> tuple[np.ndarray, np.ndarray]:
+    origin = element.find("origin")
+    if origin is None:
+        return np.zeros(3), np.zeros(3)
+    return _vec(origin.get("xyz")), _vec(origin.get("rpy"))
+
+
+def _visuals(link, directory: Path) -> tuple[UrdfVisual, ...]:
+    visuals = []
+    for visual in link.findall("visual"):
+        mesh = visual.find("geometry/mesh")
+        if mesh is None:
+            continue
+        xyz, rpy = _origin(visual)
+        scale = _vec(mesh.get("scale"), "1 1 1")
+        visuals.append(UrdfVisual(directory / mesh.get("filename"), xyz, rpy, scale))
+    return tuple(visuals)
+
+
+@functools.lru_cache(maxsize=4)
+def parse_urdf(path: Path) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoint]]:
+    """Links and joints of a URDF as written (fixed links not merged); URDFError if not XML.
+
+    The one URDF reader: :func:`load_robot` and the Rerun recordings both read through it.
+    Callers must not mutate the arrays (the result is cached).
+    """
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as exc:
         raise URDFError(f"{path}: not valid XML ({exc})") from exc
-    links: dict[str, _Link] = {}
+    links: dict[str, UrdfLink] = {}
     for link in root.iter("link"):
         inertial = link.find("inertial")
         mass, com = 0.0, np.zeros(3)
         if inertial is not None:
             mass_el = inertial.find("mass")
             mass = float(mass_el.get("value", 0.0)) if mass_el is not None else 0.0
-            origin = inertial.find("origin")
-            com = _vec(origin.get("xyz") if origin is not None else None)
+            com = _origin(inertial)[0]
         sphere = link.find("collision/geometry/sphere")
         radius = float(sphere.get("radius")) if sphere is not None else None
-        links[link.get("name")] = _Link(mass, com, radius)
-    joints: dict[str, _Joint] = {}
+        links[link.get("name")] = UrdfLink(mass, com, radius, _visuals(link, path.parent))
+    joints: dict[str, UrdfJoint] = {}
     for joint in root.iter("joint"):
         if joint.find("parent") is None:  # <transmission> children also use the tag <joint>
             continue
-        origin = joint.find("origin")
+        xyz, rpy = _origin(joint)
         limit = joint.find("limit")
-        joints[joint.get("name")] = _Joint(
+        axis = joint.find("axis")
+        joints[joint.get("name")] = UrdfJoint(
             name=joint.get("name"),
             kind=joint.get("type"),
             parent=joint.find("parent").get("link"),
             child=joint.find("child").get("link"),
-            origin=_vec(origin.get("xyz") if origin is not None else None),
-            frame=rpy_to_matrix(_vec(origin.get("rpy") if origin is not None else None)),
-            axis=_vec(
-                joint.find("axis").get("xyz") if joint.find("axis") is not None else None, "1 0 0"
-            ),
+            origin=xyz,
+            rpy=rpy,
+            frame=rpy_to_matrix(rpy),
+            axis=_vec(axis.get("xyz") if axis is not None else None, "1 0 0"),
             lower=float(limit.get("lower", "nan")) if limit is not None else np.nan,
             upper=float(limit.get("upper", "nan")) if limit is not None else np.nan,
             effort=float(limit.get("effort", "nan")) if limit is not None else np.nan,
@@ -128,7 +164,7 @@ def _parse(path: Path) -> tuple[dict[str, _Link], dict[str, _Joint]]:
     return links, joints
 
 
-def _merged_link(name: str, links: dict[str, _Link], joints: dict[str, _Joint]) -> _Link:
+def _merged_link(name: str, links: dict[str, UrdfLink], joints: dict[str, UrdfJoint]) -> UrdfLink:
     """A link plus everything attached to it through fixed joints, in the link's frame."""
     mass = links[name].mass
     weighted = links[name].mass * links[name].com
@@ -137,14 +173,15 @@ def _merged_link(name: str, links: dict[str, _Link], joints: dict[str, _Joint]) 
             child = _merged_link(joint.child, links, joints)
             mass += child.mass
             weighted = weighted + child.mass * (joint.origin + joint.frame @ child.com)
-    return _Link(mass, weighted / mass if mass > 0 else np.zeros(3), links[name].sphere_radius)
+    com = weighted / mass if mass > 0 else np.zeros(3)
+    return UrdfLink(mass, com, links[name].sphere_radius)
 
 
 @functools.lru_cache(maxsize=4)
 def load_robot(path: str | None = None) -> RobotDescription:
     """Parse the A1 URDF (default: :func:`quadmimic.assets.a1_urdf_path`)."""
     urdf = Path(path) if path else a1_urdf_path()
-    links, joints = _parse(urdf)
+    links, joints = parse_urdf(urdf)
     if TRUNK_LINK not in links:
         raise URDFError(f"{urdf}: no link named '{TRUNK_LINK}'")
     trunk = _merged_link(TRUNK_LINK, links, joints)

@@ -14,14 +14,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from quadmimic.envs.config import ConfigError
+from quadmimic.envs.config import require
 
 CLIP_ROLES = ("train", "validation", "star", "multi_jump")
-
-
-def _require(condition: bool, message: str) -> None:
-    if not condition:
-        raise ConfigError(message)
 
 
 def _frozen_items(mapping: Mapping[str, Any] | tuple) -> tuple[tuple[str, Any], ...]:
@@ -59,9 +54,9 @@ class Evaluation:
     record: int = 0
 
     def __post_init__(self) -> None:
-        _require(self.record >= 0, f"evaluation {self.name}: record must be >= 0")
-        _require(self.clips in CLIP_ROLES, f"evaluation {self.name}: unknown role {self.clips!r}")
-        _require(
+        require(self.record >= 0, f"evaluation {self.name}: record must be >= 0")
+        require(self.clips in CLIP_ROLES, f"evaluation {self.name}: unknown role {self.clips!r}")
+        require(
             all(0.0 < c <= 1.0 for c in self.checkpoints),
             f"evaluation {self.name}: checkpoints are fractions in (0, 1]",
         )
@@ -83,8 +78,8 @@ class Preset:
         object.__setattr__(self, "overrides", _frozen_items(self.overrides))
         roles = dict(self.clips)
         missing = [r for r in CLIP_ROLES if r not in roles]
-        _require(not missing, f"preset {self.name}: no clip set for roles {missing}")
-        _require(self.iterations >= 1 and self.seeds >= 1, f"preset {self.name}: bad budget")
+        require(not missing, f"preset {self.name}: no clip set for roles {missing}")
+        require(self.iterations >= 1 and self.seeds >= 1, f"preset {self.name}: bad budget")
 
     def clip_set(self, role: str) -> str:
         return dict(self.clips)[role]
@@ -102,5 +97,5 @@ class Experiment:
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]
-        _require(len(names) == len(set(names)), f"experiment {self.name}: duplicate variants")
-        _require(bool(self.variants), f"experiment {self.name}: no variants")
+        require(len(names) == len(set(names)), f"experiment {self.name}: duplicate variants")
+        require(bool(self.variants), f"experiment {self.name}: no variants")

@@ -19,9 +19,7 @@ Everything animated is sent column-wise (``send_columns``), one call per entity.
 
 from __future__ import annotations
 
-import functools
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +30,7 @@ from quadmimic.envs.motion.clip import MotionClip
 from quadmimic.envs.motion.library import MotionLibrary
 from quadmimic.envs.motion.quality import QualityThresholds
 from quadmimic.envs.motion.retarget_ik import matrix_to_quat
-from quadmimic.envs.robot import JOINT_NAMES, LEGS, TRUNK_LINK, load_robot
+from quadmimic.envs.robot import JOINT_NAMES, LEGS, TRUNK_LINK, UrdfJoint, load_robot, parse_urdf
 from quadmimic.envs.rotations import quat_from_axis_angle, quat_multiply, rpy_to_matrix
 
 LINK_COLOR = (230, 120, 40)
@@ -41,70 +39,9 @@ SWING_COLOR = (70, 140, 230)
 COM_COLOR = (200, 40, 160)
 
 
-@dataclass(frozen=True)
-class _Visual:
-    mesh: Path
-    xyz: np.ndarray
-    rpy: np.ndarray
-    scale: np.ndarray
-
-
-@dataclass(frozen=True)
-class _Joint:
-    name: str
-    kind: str
-    parent: str
-    child: str
-    xyz: np.ndarray
-    rpy: np.ndarray
-    axis: np.ndarray
-
-
-def _vec(text: str | None, default: str = "0 0 0") -> np.ndarray:
-    return np.array([float(v) for v in (text or default).split()])
-
-
-@functools.lru_cache(maxsize=2)
-def _read_urdf(path: Path) -> tuple[dict[str, list[_Visual]], list[_Joint]]:
-    """Mesh visuals per link and the joints (only what the recording needs)."""
-    root = ET.parse(path).getroot()
-    visuals: dict[str, list[_Visual]] = {}
-    for link in root.iter("link"):
-        for visual in link.findall("visual"):
-            mesh = visual.find("geometry/mesh")
-            if mesh is None:
-                continue  # boxes and spheres (imu, toes): the feet are drawn as points
-            origin = visual.find("origin")
-            visuals.setdefault(link.get("name"), []).append(
-                _Visual(
-                    mesh=path.parent / mesh.get("filename"),
-                    xyz=_vec(origin.get("xyz") if origin is not None else None),
-                    rpy=_vec(origin.get("rpy") if origin is not None else None),
-                    scale=_vec(mesh.get("scale"), "1 1 1"),
-                )
-            )
-    joints = []
-    for joint in root.iter("joint"):
-        if joint.find("parent") is None:  # <transmission> children reuse the tag
-            continue
-        origin = joint.find("origin")
-        axis = joint.find("axis")
-        joints.append(
-            _Joint(
-                name=joint.get("name"),
-                kind=joint.get("type"),
-                parent=joint.find("parent").get("link"),
-                child=joint.find("child").get("link"),
-                xyz=_vec(origin.get("xyz") if origin is not None else None),
-                rpy=_vec(origin.get("rpy") if origin is not None else None),
-                axis=_vec(axis.get("xyz") if axis is not None else None, "1 0 0"),
-            )
-        )
-    return visuals, joints
-
-
-def _entity_paths(joints: list[_Joint], root: str = "world/a1") -> dict[str, str]:
+def _entity_paths(joints: Iterable[UrdfJoint], root: str = "world/a1") -> dict[str, str]:
     """Entity path of every link reachable from the trunk, following the URDF tree."""
+    joints = list(joints)
     paths = {TRUNK_LINK: f"{root}/{TRUNK_LINK}"}
     frontier = [TRUNK_LINK]
     while frontier:
@@ -138,7 +75,7 @@ def robot_transforms(
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Entity path -> (translation (T, 3), quaternion xyzw (T, 4)) of every A1 link frame
     relative to its parent entity (the trunk's relative to the world), as recorded."""
-    _, joints = _read_urdf(a1_urdf_path())
+    joints = parse_urdf(a1_urdf_path())[1].values()
     paths = _entity_paths(joints, root)
     frames = clip.num_frames
     out = {paths[TRUNK_LINK]: (clip.root_pos, _xyzw(clip.root_quat))}
@@ -150,7 +87,7 @@ def robot_transforms(
             angle = clip.joint_pos[:, JOINT_NAMES.index(joint.name)]
             axis = joint.axis / np.linalg.norm(joint.axis)
             quat = quat_multiply(quat, quat_from_axis_angle(axis, angle))
-        out[paths[joint.child]] = (np.tile(joint.xyz, (frames, 1)), _xyzw(quat))
+        out[paths[joint.child]] = (np.tile(joint.origin, (frames, 1)), _xyzw(quat))
     return out
 
 
@@ -177,12 +114,12 @@ def log_robot(
             )
     if not meshes:
         return
-    visuals, joints = _read_urdf(a1_urdf_path())
-    paths = _entity_paths(joints, root)
-    for link, items in visuals.items():
+    links, joints = parse_urdf(a1_urdf_path())
+    paths = _entity_paths(joints.values(), root)
+    for link, description in links.items():
         if link not in paths:
-            continue
-        for k, visual in enumerate(items):
+            continue  # boxes and spheres (imu, toes) have no mesh: the feet are drawn as points
+        for k, visual in enumerate(description.visuals):
             entity = f"{paths[link]}/visual" + (f"_{k}" if k else "")
             rec.log(
                 entity,

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from quadmimic.envs.config import require_numbers
 from quadmimic.envs.rotations import quat_from_axis_angle, quat_multiply
 
 # Channels that keys hold and the ramp/smoothing filters act on, in FrameCommands order.
@@ -35,13 +36,7 @@ class CommandError(ValueError):
 
 
 def _finite(where: str, **values: float) -> None:
-    for key, value in values.items():
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not math.isfinite(value)
-        ):
-            raise CommandError(f"{where}: {key} must be a finite number, got {value!r}")
+    require_numbers(where, values, error=CommandError)
 
 
 @dataclass(frozen=True)

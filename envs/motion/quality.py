@@ -21,12 +21,12 @@ numbers and lists every failed check, so callers report it instead of dropping i
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from quadmimic.envs.config import require_numbers
 from quadmimic.envs.kinematics import forward_kinematics
 from quadmimic.envs.motion.clip import MotionClip
 from quadmimic.envs.robot import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, LEGS, load_robot
@@ -59,12 +59,9 @@ class QualityThresholds:
     com_height_max: float = 0.8
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"QualityThresholds.{f.name} must be a number, got {value!r}")
-            if not math.isfinite(value) or value < 0:
-                raise ValueError(f"QualityThresholds.{f.name} must be finite and >= 0")
+        require_numbers(
+            "QualityThresholds", {f.name: getattr(self, f.name) for f in fields(self)}, minimum=0
+        )
         if self.com_height_min >= self.com_height_max:
             raise ValueError(
                 f"QualityThresholds: com_height_min ({self.com_height_min}) must be below "

@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from quadmimic.envs.config import require_numbers
 from quadmimic.envs.kinematics import forward_kinematics
 from quadmimic.envs.motion.clip import MotionClip
 from quadmimic.envs.motion.ik import leg_ik
@@ -101,14 +102,10 @@ class RetargetConfig:
     knee_iterations: int = 5
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if value is None and f.name == "lateral_offset":
-                continue
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"RetargetConfig.{f.name} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"RetargetConfig.{f.name} must be finite")
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        if values["lateral_offset"] is None:  # None: the A1's own offset
+            del values["lateral_offset"]
+        require_numbers("RetargetConfig", values)
         for name in ("scale", "fps", "cutoff_hz", "trunk_cutoff_hz"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"RetargetConfig.{name} must be positive")

@@ -12,20 +12,12 @@ from quadmimic.reports.report import build_report
 
 @pytest.fixture(scope="module")
 def friction_sweep_smoke(tmp_path_factory):
-    import os
-
     home = tmp_path_factory.mktemp("home")
-    old = os.environ.get("QUADMIMIC_HOME")
-    os.environ["QUADMIMIC_HOME"] = str(home)
-    try:
+    with pytest.MonkeyPatch.context() as patch:  # module scope: the autouse home is per test
+        patch.setenv("QUADMIMIC_HOME", str(home))
         first = run(RunRequest("friction_sweep", "smoke"))
         second = run(RunRequest("friction_sweep", "smoke"))
         yield home, first, second
-    finally:
-        if old is None:
-            os.environ.pop("QUADMIMIC_HOME")
-        else:
-            os.environ["QUADMIMIC_HOME"] = old
 
 
 def test_second_run_reuses_the_trained_runs(friction_sweep_smoke):

@@ -72,19 +72,13 @@ def _runs() -> Path:
 def smoke_sweep(tmp_path_factory):
     """A 3-trial sweep (no pruner) run twice: the second run adds nothing."""
     home = tmp_path_factory.mktemp("sweep_home")
-    old = os.environ.get("QUADMIMIC_HOME")
-    os.environ["QUADMIMIC_HOME"] = str(home)
-    try:
+    with pytest.MonkeyPatch.context() as patch:  # module scope: the autouse home is per test
+        patch.setenv("QUADMIMIC_HOME", str(home))
         url = _url(home)
         request = _request(url, pruner="none")
         first = run_sweep(request)
         second = run_sweep(request)
         yield home, url, request, first, second
-    finally:
-        if old is None:
-            os.environ.pop("QUADMIMIC_HOME")
-        else:
-            os.environ["QUADMIMIC_HOME"] = old
 
 
 def test_objective_counts_clips_first_and_breaks_ties_by_error():
