@@ -163,8 +163,8 @@ def success_by_type(table: pd.DataFrame, path: Path, title: str) -> Path:
     ax.bar(x - 0.2, table["survived_rate"], 0.4, label="survived (paper's success)")
     ax.bar(x + 0.2, table["tracked_rate"], 0.4, label="tracked (survived and errors < thresholds)")
     ax.set_xticks(x, table.index, rotation=45, ha="right", fontsize=8)
-    ax.set_ylim(0, 1.05)
+    ax.set_ylim(0, 1.3)  # headroom: the legend sits above the bars
     ax.set_ylabel("share of clips")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", ncol=2)
     return save_figure(fig, path)

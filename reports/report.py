@@ -98,24 +98,40 @@ def _rate_ci(cells: list[CellResult], column: str, frame=_final_train) -> tuple[
 
 
 def _type_table(section: Section) -> list[str]:
-    """Survived / tracked per motion type and variant (mean across seeds)."""
-    rows = []
+    """One row per motion type, one column per variant: survived / tracked (mean CoM error),
+    each the mean across seeds, so a variant shared by several experiments is not repeated."""
+    columns: dict[str, pd.DataFrame] = {}
     for variant, group in section.variants().items():
         tables = [summarize_by_type(df) for c in group if (df := _final_train(c)) is not None]
-        if not tables:
-            continue
-        stacked = pd.concat(tables).groupby(level=0).mean(numeric_only=True)
-        for motion_type, row in stacked.iterrows():
-            rows.append(
-                f"| {section.labels.get(variant, variant)} | {motion_type} | {row['clips']:.0f} | "
-                f"{100 * row['survived_rate']:.0f} % | {100 * row['tracked_rate']:.0f} % | "
-                f"{row['com_error_mean']:.3f} |"
-            )
-    if not rows:
+        if tables:
+            columns[variant] = pd.concat(tables).groupby(level=0).mean(numeric_only=True)
+    if not columns:
         return ["(no final evaluation stored yet)", ""]
+    types = list(dict.fromkeys(t for table in columns.values() for t in table.index))
+    types = ["all", *sorted(t for t in types if t != "all")] if "all" in types else sorted(types)
+    labels = [section.labels.get(v, v).split(":")[0] for v in columns]  # "ours: …" -> "ours"
+    rows = []
+    for motion_type in types:
+        clips = next(
+            int(t.loc[motion_type, "clips"]) for t in columns.values() if motion_type in t.index
+        )
+        cells = []
+        for table in columns.values():
+            if motion_type not in table.index:
+                cells.append("–")
+                continue
+            row = table.loc[motion_type]
+            cells.append(
+                f"{100 * row['survived_rate']:.0f} % / {100 * row['tracked_rate']:.0f} % "
+                f"({row['com_error_mean']:.2f} m)"
+            )
+        rows.append(f"| {motion_type} | {clips} | " + " | ".join(cells) + " |")
     return [
-        "| variant | motion type | clips | survived | tracked | mean CoM error (m) |",
-        "|---|---|---|---|---|---|",
+        "Training clips at the final checkpoint, per motion type: survived / tracked "
+        "(mean CoM error).",
+        "",
+        "| motion type | clips | " + " | ".join(labels) + " |",
+        "|---|---|" + "---|" * len(labels),
         *rows,
         "",
     ]
@@ -191,15 +207,33 @@ def _action_prior(section: Section, figures_dir: Path) -> str:
     return _success_sentence(section) + " at the training friction"
 
 
+def _star_tags(cell: CellResult) -> list[tuple[str, dict]]:
+    """Star-trace evaluations of ``cell``, one per friction, sorted by friction.
+
+    ``diverse`` evaluates the star at the training friction and ``friction_sweep`` at an
+    explicit grid that includes it: the same rollout, so only the explicit one is kept.
+    """
+    def rank(item: tuple[str, dict]) -> tuple[int, bool]:  # latest checkpoint, then explicit μ
+        tag, meta = item
+        return int(meta.get("checkpoint", 0)), "-mutrain-" not in tag
+
+    by_friction: dict[float, tuple[str, dict]] = {}
+    for item in cell.meta.items():
+        if not item[0].startswith("star-"):
+            continue
+        friction = float(item[1]["friction"])
+        if friction not in by_friction or rank(item) > rank(by_friction[friction]):
+            by_friction[friction] = item
+    return [by_friction[f] for f in sorted(by_friction)]
+
+
 def _friction_sweep(section: Section, figures_dir: Path) -> str:
     curves, sentences, motions = [], [], None
     rows = []
     for i, (variant, group) in enumerate(section.variants().items()):
         style = "-" if i == 0 else "--"
         c = group[0]
-        for tag, meta in sorted(c.meta.items(), key=lambda kv: kv[1].get("friction", 0)):
-            if not tag.startswith("star-"):
-                continue
+        for tag, meta in _star_tags(c):
             friction = float(meta["friction"])
             df = c.evals[tag]
             values = [

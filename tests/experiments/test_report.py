@@ -57,3 +57,24 @@ def test_cli_list_and_errors(capsys):
     assert "unknown experiment" in capsys.readouterr().err
     assert main(["run", "ams", "--preset", "huge"]) == 2
     assert main(["run", "friction_sweep", "--frictions", "0.3,abc"]) == 2
+
+
+def test_star_evaluations_keep_one_per_friction_preferring_explicit_and_latest():
+    from types import SimpleNamespace
+
+    from quadmimic.reports.report import _star_tags
+
+    meta = {
+        "star-mujoco-mutrain-iter300": {"friction": 0.8, "checkpoint": 300},
+        "star-mujoco-mu0.8-iter300": {"friction": 0.8, "checkpoint": 300},
+        "star-mujoco-mu1.5-iter60": {"friction": 1.5, "checkpoint": 60},
+        "star-mujoco-mu1.5-iter300": {"friction": 1.5, "checkpoint": 300},
+        "star-mujoco-mu0.3-iter300": {"friction": 0.3, "checkpoint": 300},
+        "train-mujoco-mutrain-iter300": {"friction": 0.8, "checkpoint": 300},
+    }
+    tags = [tag for tag, _ in _star_tags(SimpleNamespace(meta=meta))]
+    assert tags == [
+        "star-mujoco-mu0.3-iter300",
+        "star-mujoco-mu0.8-iter300",
+        "star-mujoco-mu1.5-iter300",
+    ]
