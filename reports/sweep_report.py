@@ -241,6 +241,13 @@ def _fmt(value: float | None, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
+def _seconds(value: float | None) -> str:
+    """Whole seconds past 10 s (``142``, not ``1.4e+02``), one decimal below."""
+    if value is None or math.isnan(float(value)):
+        return "–"
+    return f"{value:.0f}" if value >= 10 else f"{value:.1f}"
+
+
 def build_sweep_report(
     study_name: str | None,
     out_dir: Path | str | None = None,
@@ -415,6 +422,6 @@ def _trials_table(setup: SweepSetup, trials: list[FrozenTrial]) -> list[str]:
         lines.append(
             f"| {t.number} | {state} | {params} | {_fmt(t.user_attrs.get('tracked'))} | "
             f"{_fmt(t.user_attrs.get('com_error'))} | {_fmt(value)} | {stopped} | "
-            f"{_fmt(t.user_attrs.get('seconds'), 2)} | `{t.user_attrs.get('run', '')}` |"
+            f"{_seconds(t.user_attrs.get('seconds'))} | `{t.user_attrs.get('run', '')}` |"
         )
     return lines
