@@ -56,14 +56,29 @@ def grid_name(experiment: str, preset: str, seeds: int, backend: str, frictions=
     return name + (f"/mu{'_'.join(f'{f:g}' for f in frictions)}" if frictions else "")
 
 
+# Training time per env step relative to MuJoCo: the nightly preset trains at about 5,000
+# (MuJoCo) and 1,500 (PyBullet) env steps/s here.
+BACKEND_COST = {"mujoco": 1.0, "pybullet": 3.4}
+
+
+def expected_cost(cell: Cell) -> float:
+    """A cell's training time in MuJoCo env steps (its evaluations are not counted)."""
+    return cell.config.total_steps * BACKEND_COST.get(cell.config.backend, 1.0)
+
+
 def create_grid(storage: RDBStorage, name: str, cells: Iterable[Cell]) -> optuna.Study:
-    """The study ``name`` with one waiting trial per cell not already waiting, running or done."""
+    """The study ``name`` with one waiting trial per cell not already waiting, running or done.
+
+    Workers claim waiting trials in order, so cells are enqueued longest first: with two
+    workers, a PyBullet cell claimed last ran alone for its last 10 min of the nightly grid.
+    Equal costs keep the experiments' order.
+    """
     study = optuna.create_study(
         study_name=name, storage=storage, load_if_exists=True, direction="maximize"
     )
     live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
     present = {t.user_attrs.get(KEY_ATTR) for t in study.get_trials(deepcopy=False, states=live)}
-    for cell in cells:
+    for cell in sorted(cells, key=expected_cost, reverse=True):
         if cell.key not in present:
             study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
     return study

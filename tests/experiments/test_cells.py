@@ -50,3 +50,20 @@ def test_unknown_names_are_config_errors():
         expand("fricton_sweep", "smoke")
     with pytest.raises(ConfigError, match="unknown preset"):
         expand("ams", "huge")
+
+
+def test_grid_enqueues_the_longest_cell_first_and_keeps_the_rest_in_order(tmp_path):
+    import optuna
+
+    from quadmimic.experiments.registry import KEY_ATTR, create_grid, open_storage
+
+    cells = expand("all", "nightly", 1)
+    storage = open_storage(f"sqlite:///{tmp_path / 'registry.db'}")
+    study = create_grid(storage, "g", cells)
+    waiting = study.get_trials(states=(optuna.trial.TrialState.WAITING,))
+    keys = [t.user_attrs[KEY_ATTR] for t in waiting]
+    pybullet = [c.key for c in cells if c.config.backend == "pybullet"]
+    assert len(pybullet) == 1 and keys[0] == pybullet[0]
+    assert keys[1:] == [c.key for c in cells if c.config.backend != "pybullet"]
+    create_grid(storage, "g", cells)  # registering again adds nothing
+    assert len(study.get_trials()) == len(cells)
