@@ -22,7 +22,7 @@ jobs:
         run: pip install "torch==2.13.0" -e ".[dev]"
       - name: tests, slow ones included
         run: pytest
-      # 2 workers: 21 min 41 s on a 2-core machine vs 28 min 53 s with 1, same results to the byte
+      # 2 workers: 19 min 17 s on a 2-core machine vs 28 min 53 s with 1, same results to the byte
       - name: every experiment at the nightly preset
         run: bench run all --preset nightly --workers 2
       - name: report
