@@ -17,7 +17,7 @@ from pathlib import Path
 
 import optuna
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
-from optuna.trial import TrialState
+from optuna.trial import FrozenTrial, TrialState
 
 from quadmimic.assets import data_home, file_lock
 from quadmimic.experiments.cells import Cell
@@ -133,10 +133,10 @@ class Heartbeat:
         self._thread.join()
 
 
-def trial_state_counts(study: optuna.Study) -> dict[str, int]:
+def trial_state_counts(trials: Iterable[FrozenTrial]) -> dict[str, int]:
     """Trials per state (lower-case state names), zeros included."""
     counts = {state.name.lower(): 0 for state in TrialState}
-    for t in study.get_trials(deepcopy=False):
+    for t in trials:
         counts[t.state.name.lower()] += 1
     return counts
 
@@ -144,7 +144,7 @@ def trial_state_counts(study: optuna.Study) -> dict[str, int]:
 def grid_state(study: optuna.Study) -> dict[str, int]:
     """Trials per state, and cells (distinct keys) done."""
     trials = study.get_trials(deepcopy=False)
-    counts = trial_state_counts(study)
+    counts = trial_state_counts(trials)
     counts["cells_done"] = len(
         {t.user_attrs.get(KEY_ATTR) for t in trials if t.state == TrialState.COMPLETE}
     )

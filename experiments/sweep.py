@@ -123,7 +123,7 @@ def open_sweep(request: SweepRequest) -> tuple[optuna.Study, SweepSetup]:
 
 def _states(study: optuna.Study) -> dict[str, int]:
     trials = study.get_trials(deepcopy=False)
-    counts = trial_state_counts(study)
+    counts = trial_state_counts(trials)
     counts["skipped"] = sum(
         1 for t in trials if t.state == TrialState.FAIL and "skipped" in t.user_attrs
     )

@@ -118,7 +118,9 @@ def log_robot(
     paths = _entity_paths(joints.values(), root)
     for link, description in links.items():
         if link not in paths:
-            continue  # boxes and spheres (imu, toes) have no mesh: the feet are drawn as points
+            continue
+        # Only mesh visuals are listed: the imu box and the toe spheres have none, the feet
+        # are drawn as points.
         for k, visual in enumerate(description.visuals):
             entity = f"{paths[link]}/visual" + (f"_{k}" if k else "")
             rec.log(
