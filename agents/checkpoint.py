@@ -37,6 +37,7 @@ def save_checkpoint(
     normalizer: VecNormalize | None,
     sampler: Any,
     env_rng: np.random.Generator,
+    env: Any = None,
 ) -> Path:
     tmp = run.begin_checkpoint(iteration)
     model.save(tmp / "model.zip")
@@ -53,6 +54,9 @@ def save_checkpoint(
         "torch_rng": base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode(),
         "numpy_global_rng": _jsonable(np.random.get_state()),
     }
+    start_sampler = getattr(env, "start_sampler", None)
+    if start_sampler is not None and start_sampler.adaptive:
+        state["start_sampler"] = start_sampler.state_dict()
     write_atomic(tmp / "state.json", json.dumps(state))
     return run.commit_checkpoint(tmp, iteration)
 
@@ -67,9 +71,7 @@ def load_checkpoint(run: RunDirectory, iteration: int | None = None) -> Checkpoi
     return Checkpoint(iteration, path, json.loads((path / "state.json").read_text()))
 
 
-def restore_training(
-    checkpoint: Checkpoint, venv: VecEnv, sampler: Any, env_rng_owner: Any
-) -> PPO:
+def restore_training(checkpoint: Checkpoint, venv: VecEnv, sampler: Any, env_rng_owner: Any) -> PPO:
     """The PPO model with its optimizer, plus sampler, normaliser and RNG states, in place."""
     model = PPO.load(checkpoint.path / "model.zip", env=venv, device="cpu")
     if isinstance(venv, VecNormalize):
@@ -77,6 +79,8 @@ def restore_training(
         venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = mean, var, float(count)
     state = checkpoint.state
     sampler.load_state_dict(state["sampler"])
+    if "start_sampler" in state:
+        env_rng_owner.start_sampler.load_state_dict(state["start_sampler"])
     env_rng_owner.rng = np.random.default_rng()
     env_rng_owner.rng.bit_generator.state = state["env_rng"]
     torch_state = np.frombuffer(base64.b64decode(state["torch_rng"]), dtype=np.uint8)

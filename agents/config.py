@@ -32,10 +32,13 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from quadmimic.agents.recipes import RECIPES, recipe_overrides
 from quadmimic.envs.config import (
+    NEW_SWITCH,
     ConfigError,
     TaskConfig,
     from_dict,
+    hash_dict,
     keys,
     override,
     require,
@@ -82,9 +85,7 @@ class PPOConfig:
             require(0.0 < value <= 1.0, f"ppo.{name} must be in (0, 1], got {value}")
         require(self.ent_coef >= 0 and self.vf_coef >= 0, "ppo.ent_coef/vf_coef must be >= 0")
         require(math.isfinite(self.log_std_init), "ppo.log_std_init must be finite")
-        require(
-            self.target_kl is None or self.target_kl > 0, "ppo.target_kl must be > 0 or None"
-        )
+        require(self.target_kl is None or self.target_kl > 0, "ppo.target_kl must be > 0 or None")
         require(self.desired_kl > 0, f"ppo.desired_kl must be > 0, got {self.desired_kl}")
 
 
@@ -96,6 +97,10 @@ class SamplerConfig:
     unsuccessful_share: float = 0.7  # AMS: share of episodes drawn from the unsuccessful set
     failure_decay: float = 0.9  # prioritized: EMA decay of a clip's failure rate per episode
     min_weight: float = 0.05  # prioritized: weight floor so solved clips stay in the mix
+    success: Literal["survived", "tracked"] = field(default="survived", metadata=NEW_SWITCH)
+    """What puts a clip in AMS's successful set at an evaluation: ``survived`` (the paper:
+    no early termination) or ``tracked`` (survived with the tracking thresholds met), so a
+    clip the policy survives by standing still stays in the unsuccessful set."""
 
     def __post_init__(self) -> None:
         require(
@@ -104,6 +109,10 @@ class SamplerConfig:
         )
         require(0.0 <= self.failure_decay < 1.0, "sampler.failure_decay must be in [0, 1)")
         require(self.min_weight > 0.0, "sampler.min_weight must be > 0")
+        require(
+            self.success in ("survived", "tracked"),
+            f"sampler.success must be 'survived' or 'tracked', got {self.success!r}",
+        )
 
 
 @dataclass(frozen=True)
@@ -135,6 +144,9 @@ class TrainConfig:
     """One training run: env, clips, backend, PPO, sampler, evaluation, budget."""
 
     env: str = "a1_imitation"
+    recipe: str = field(default="paper", metadata=NEW_SWITCH)
+    """The named bundle of settings this run started from (:mod:`quadmimic.agents.recipes`):
+    ``paper`` is the paper's setup; the explicit keys of a config override the recipe's."""
     clips: str = "paper"  # a dataset name, a clip directory or file, or a built-in set
     backend: str = "mujoco"
     num_envs: int = 100
@@ -152,6 +164,10 @@ class TrainConfig:
         require(
             self.env in ENVIRONMENTS,
             f"env must be one of {sorted(ENVIRONMENTS)}, got {self.env!r}",
+        )
+        require(
+            self.recipe in RECIPES,
+            f"recipe must be one of {sorted(RECIPES)}, got {self.recipe!r}",
         )
         require(bool(self.clips), "clips must name a clip set")
         require(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
@@ -194,6 +210,9 @@ def train_config(
     """
     flat = _flatten(data or {})
     flat.update(overrides or {})
+    recipe = str(flat.get("recipe", "paper"))
+    # The recipe's settings first; every key the caller names wins over them.
+    flat = {**recipe_overrides(recipe), **flat}
     env = str(flat.pop("env", TrainConfig.env))
     if env not in ENVIRONMENTS:
         raise ConfigError(f"env must be one of {sorted(ENVIRONMENTS)}, got {env!r}")
@@ -215,7 +234,7 @@ def train_config(
 
 def config_hash(config: TrainConfig) -> str:
     """Content address of a config: equal configs, equal hashes (F5 reuses finished runs)."""
-    text = json.dumps(to_dict(config), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(hash_dict(config), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

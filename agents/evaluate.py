@@ -73,6 +73,10 @@ class EvaluationResult:
     def survived(self) -> np.ndarray:
         return self.per_clip["survived"].to_numpy(bool)
 
+    @property
+    def tracked(self) -> np.ndarray:
+        return self.per_clip["tracked"].to_numpy(bool)
+
     def summary(self) -> dict[str, float]:
         df = self.per_clip
         return {
@@ -84,10 +88,16 @@ class EvaluationResult:
 
 
 def evaluation_task(task: TaskConfig, motions: MotionLibrary, friction: float | None) -> TaskConfig:
-    """The task for evaluation: start at t = 0, run to the end of the longest clip."""
+    """The task for evaluation: start at t = 0, run to the end of the longest clip.
+
+    Only the paper's contact rule ends an evaluated episode, whatever the recipe trained
+    with, so ``survived`` and ``tracked`` mean the same for every recipe.
+    """
     changes = {
         "reference_state_init": False,
         "early_termination": True,
+        "termination.com_error": None,
+        "termination.orientation_error": None,
         "episode_length_s": float(motions.duration.max()) + task.sim.control_dt,
     }
     if friction is not None:
@@ -212,6 +222,7 @@ class ClipEvaluator:
 
 def summarize_by_type(per_clip: pd.DataFrame) -> pd.DataFrame:
     """Per motion type (and ``all``): clips, survived, tracked, rates and mean errors."""
+
     def block(df: pd.DataFrame) -> dict[str, float]:
         return {
             "clips": len(df),

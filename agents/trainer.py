@@ -76,9 +76,7 @@ def train(
     venv = wrap_env(ImitationVecEnv(batched), config)
     evaluator = ClipEvaluator(motions, config.task, config.eval, backend=config.backend)
 
-    metrics = MetricsTable(
-        run.metrics_path, metric_columns(REWARD_TERMS, tuple(sampler.stats()))
-    )
+    metrics = MetricsTable(run.metrics_path, metric_columns(REWARD_TERMS, tuple(sampler.stats())))
     start_iteration, wall_offset = 0, 0.0
     checkpoint = None
     if resume and run.latest_checkpoint() is not None:
@@ -104,7 +102,8 @@ def train(
 
     def evaluate(iteration: int) -> dict[str, float]:
         result = evaluator.run(policy())
-        sampler.update_from_evaluation(result.survived, iteration)
+        successful = result.tracked if config.sampler.success == "tracked" else result.survived
+        sampler.update_from_evaluation(successful, iteration)
         # Each clip's history: one per-clip table per evaluation (rewritten if re-reached).
         write_atomic(
             run.eval_dir / "training" / f"iter_{iteration:06d}.csv",
@@ -113,7 +112,7 @@ def train(
         return result.summary()
 
     def checkpoint_at(iteration: int) -> None:
-        save_checkpoint(run, iteration, model, normalizer, sampler, batched.rng)
+        save_checkpoint(run, iteration, model, normalizer, sampler, batched.rng, batched)
         run.set_status(state="running", iteration=iteration, checkpoint=iteration)
 
     bar = Progress(config.iterations, start_iteration, enabled=progress)

@@ -101,29 +101,84 @@ def _trot(out: Path, minutes: float) -> dict[str, Any]:
     }
 
 
-def _nightly(out: Path, minutes: float, clips: str) -> dict[str, Any]:
+def _nightly(
+    out: Path,
+    minutes: float,
+    clips: str,
+    recipe: str = "paper",
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Train ``recipe`` on ``clips`` for ``minutes`` of wall time; the tracked-clip curve.
+
+    The curve has one point per training evaluation (every ``eval.interval`` iterations):
+    wall time, env steps, survived and tracked clips. The clock excludes nothing: the
+    evaluations are part of the wall budget, as they are of every training run.
+    """
     config = train_config(
-        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100},
-        {"sampler.name": "ams"},
+        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100, "recipe": recipe},
+        {"sampler.name": "ams", "seed": seed, **(overrides or {})},
     )
     began = time.perf_counter()
+    curve: list[dict[str, Any]] = []
+
+    def check(iteration: int, row: dict[str, Any]) -> bool:
+        wall = time.perf_counter() - began
+        if "eval/tracked" in row:
+            curve.append(
+                {
+                    "iteration": iteration,
+                    "env_steps": int(row["timesteps"]),
+                    "wall_s": round(wall, 1),
+                    "survived": int(row["eval/survived"]),
+                    "tracked": int(row["eval/tracked"]),
+                    "com_error": round(float(row["eval/com_error"]), 4),
+                }
+            )
+        return wall > minutes * 60
+
     result = train(
         config,
-        out / "nightly",
+        out / f"nightly-{recipe}-s{seed}",
         progress=None,
-        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
+        on_iteration=check,
         final_evaluation=False,
     )
     evaluation = evaluate_run(result.run, tag="final")
     per_clip = evaluation.per_clip
+    num_clips = len(per_clip)
+    curve.append(
+        {
+            "iteration": result.iterations,
+            "env_steps": int(result.metrics["timesteps"].iloc[-1]),
+            "wall_s": round(time.perf_counter() - began, 1),
+            "survived": int(per_clip["survived"].sum()),
+            "tracked": int(per_clip["tracked"].sum()),
+            "com_error": round(float(per_clip["com_error_mean"].mean()), 4),
+            "final": True,
+        }
+    )
+
+    def minutes_to(count: int) -> float | None:
+        hit = next((p for p in curve if p["tracked"] >= count), None)
+        return None if hit is None else round(hit["wall_s"] / 60, 2)
+
     return {
-        "clips": len(per_clip),
+        "recipe": recipe,
+        "seed": seed,
+        "overrides": {k: str(v) for k, v in (overrides or {}).items()},
+        "clips": num_clips,
         "survived": int(per_clip["survived"].sum()),
         "tracked": int(per_clip["tracked"].sum()),
+        "com_error": float(per_clip["com_error_mean"].mean()),
         "minutes": minutes,
         "iterations": result.iterations,
         "env_steps": int(result.metrics["timesteps"].iloc[-1]),
+        "minutes_to_15": minutes_to(min(15, num_clips)),
+        "minutes_to_all": minutes_to(num_clips),
+        "curve": curve,
         "by_type": evaluation.by_type[["clips", "survived", "tracked"]].to_dict(orient="index"),
+        "run": str(result.run.path),
     }
 
 
@@ -134,6 +189,9 @@ def run(
     speed_iterations: int = 8,
     nightly_clips: str = "nightly",
     out_dir: Path | None = None,
+    recipe: str = "paper",
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
 ) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="quadmimic_perf_learn_") as tmp:
         out = Path(out_dir) if out_dir else Path(tmp)
@@ -143,7 +201,9 @@ def run(
         if only in (None, "trot"):
             result["trot"] = _trot(out, trot_minutes)
         if only in (None, "nightly"):
-            result["nightly"] = _nightly(out, nightly_minutes, nightly_clips)
+            result["nightly"] = _nightly(
+                out, nightly_minutes, nightly_clips, recipe, overrides, seed
+            )
     return result
 
 
@@ -172,7 +232,16 @@ def render(result: dict[str, Any]) -> str:
     if "nightly" in result:
         n = result["nightly"]
         lines.append(
-            f"nightly set, AMS, {n['minutes']:g} min: {n['survived']}/{n['clips']} survived, "
-            f"{n['tracked']}/{n['clips']} tracked ({n['env_steps'] / 1e6:.1f} M env steps)"
+            f"{n['clips']} clips, recipe {n['recipe']}, seed {n['seed']}, AMS, "
+            f"{n['minutes']:g} min: {n['survived']}/{n['clips']} survived, "
+            f"{n['tracked']}/{n['clips']} tracked, mean CoM error {n['com_error']:.3f} m "
+            f"({n['env_steps'] / 1e6:.1f} M env steps); minutes to 15 tracked: "
+            f"{n['minutes_to_15']}, to all: {n['minutes_to_all']}"
         )
+        for p in n["curve"]:
+            lines.append(
+                f"  {p['wall_s'] / 60:6.1f} min  {p['env_steps'] / 1e6:6.2f} M steps  "
+                f"survived {p['survived']:3d}  tracked {p['tracked']:3d}  "
+                f"CoM {p['com_error']:.3f} m"
+            )
     return "\n".join(lines)

@@ -69,6 +69,7 @@ def _eval(args: argparse.Namespace) -> int:
 
 def _perf_learn(args: argparse.Namespace) -> int:
     from quadmimic.benchmark import perf_learn
+    from quadmimic.envs.config import parse_overrides
 
     result = perf_learn.run(
         only=args.only,
@@ -77,6 +78,9 @@ def _perf_learn(args: argparse.Namespace) -> int:
         speed_iterations=args.speed_iterations,
         nightly_clips=args.nightly_clips,
         out_dir=Path(args.out) if args.out else None,
+        recipe=args.recipe,
+        overrides=parse_overrides(args.override),
+        seed=args.seed,
     )
     print(json.dumps(result) if args.json else perf_learn.render(result))
     return 0
@@ -111,4 +115,7 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     learn.add_argument("--speed-iterations", type=int, default=8)
     learn.add_argument("--nightly-clips", default="nightly", help="clip set of the AMS part")
     learn.add_argument("--out", help="keep the benchmark's runs here (default: a temp dir)")
+    learn.add_argument("--recipe", default="paper", help="training recipe of the nightly part")
+    learn.add_argument("--seed", type=int, default=0, help="seed of the nightly part")
+    add_override_option(learn)
     learn.set_defaults(func=_perf_learn)

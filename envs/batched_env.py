@@ -15,7 +15,7 @@ from quadmimic.envs.backends import BackendParams, create_backend
 from quadmimic.envs.config import TaskConfig
 from quadmimic.envs.motion.library import MotionLibrary
 from quadmimic.envs.robot import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
-from quadmimic.envs.sampling import ClipSampler, UniformSampler
+from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformSampler
 from quadmimic.envs.task import (
     ObservationLayout,
     observation,
@@ -62,6 +62,9 @@ class BatchedImitationEnv:
         self.backend_name = backend
         self.backend = create_backend(backend, num_envs, BackendParams.from_sim_config(sim))
         self.control_dt = sim.control_dt
+        self.start_sampler = StartTimeSampler(
+            config.start_sampling, motions.duration, self.control_dt
+        )
         if config.action_mode == "nominal":
             self.action_low = JOINT_LOWER - NOMINAL_POSE
             self.action_high = JOINT_UPPER - NOMINAL_POSE
@@ -106,9 +109,7 @@ class BatchedImitationEnv:
             raise IndexError(f"clip ids out of range [0, {len(self.motions)}): {clip_ids}")
         if start_times is None:
             if self.config.reference_state_init:
-                # Leave at least one control step of reference after the start.
-                span = np.maximum(self.motions.duration[clip_ids] - self.control_dt, 0.0)
-                start_times = self.rng.uniform(0.0, 1.0, n) * span
+                start_times = self.start_sampler.sample(clip_ids, self.rng)
             else:
                 start_times = np.zeros(n)
         start_times = np.broadcast_to(np.asarray(start_times, dtype=float), (n,)).copy()
@@ -143,6 +144,7 @@ class BatchedImitationEnv:
         targets = np.clip(base + smoothed, JOINT_LOWER, JOINT_UPPER)
 
         contacts = self.backend.step(targets)
+        episode_starts = self.start_times.copy()  # a diverged env's reset below replaces it
         self.steps += 1
         times = self.times
 
@@ -156,10 +158,15 @@ class BatchedImitationEnv:
         reward = sum(terms.values())
 
         terminated = contacts.bad_contact & self.config.early_termination
+        bounds = self.config.termination
+        if bounds.com_error is not None:
+            terminated = terminated | (errors["com"] > bounds.com_error)
+        if bounds.orientation_error is not None:
+            terminated = terminated | (errors["orientation"] > bounds.orientation_error)
         clip_over = times >= self.motions.duration[self.clip_ids] - 1e-9
         truncated = ~terminated & ((self.steps >= self.config.max_episode_steps) | clip_over)
         diverged = contacts.diverged
-        obs = observation(state, features, window)
+        obs = observation(state, features, window, self.config.observation_frame)
         self._obs[:] = obs
         if diverged.any():
             ids = np.flatnonzero(diverged)
@@ -172,8 +179,12 @@ class BatchedImitationEnv:
             obs = self._obs.copy()
         record = getattr(self.sampler, "record_episodes", None)
         ended = terminated | truncated
-        if record is not None and ended.any():
-            record(self.clip_ids[ended], terminated[ended])
+        if ended.any():
+            if record is not None:
+                record(self.clip_ids[ended], terminated[ended])
+            self.start_sampler.record(
+                self.clip_ids[ended], episode_starts[ended], times[ended], terminated[ended]
+            )
         info = {
             "clip_id": self.clip_ids.copy(),
             "time": times,
@@ -190,7 +201,7 @@ class BatchedImitationEnv:
         _, window = query_window(
             self.motions, self.clip_ids[env_ids], self.times[env_ids], self.layout.reference_offsets
         )
-        self._obs[env_ids] = observation(state, features, window)
+        self._obs[env_ids] = observation(state, features, window, self.config.observation_frame)
 
     def close(self) -> None:
         self.backend.close()

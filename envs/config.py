@@ -18,6 +18,10 @@ from typing import Any, Literal, get_args, get_origin
 
 PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
 
+# Field metadata for a switch added after runs were first content-addressed: while the field
+# holds its default it is left out of :func:`hash_dict`, so every earlier run keeps its hash.
+NEW_SWITCH = {"omit_default_from_hash": True}
+
 
 class ConfigError(ValueError):
     """A configuration key or value is wrong."""
@@ -126,6 +130,71 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class TerminationConfig:
+    """Episode ends on tracking error, on top of the paper's contact rule (off in the paper).
+
+    A policy that falls behind its reference keeps "surviving" under contact-only termination
+    and learns to stand; ending the episode once the robot is far from the reference cuts
+    those samples off, as PHC (body distance > 0.5 m), DeepMimic and mjlab's tracking task
+    (anchor height and orientation) do. ``None`` disables a bound.
+    """
+
+    com_error: float | None = None
+    """End when the CoM is farther than this from the reference CoM (m)."""
+    orientation_error: float | None = None
+    """End when the base is rotated more than this from the reference (geodesic, rad)."""
+
+    def __post_init__(self) -> None:
+        for name in ("com_error", "orientation_error"):
+            value = getattr(self, name)
+            require(
+                value is None or (math.isfinite(value) and value > 0),
+                f"termination.{name} must be > 0 or None, got {value}",
+            )
+
+    @property
+    def active(self) -> bool:
+        return self.com_error is not None or self.orientation_error is not None
+
+
+@dataclass(frozen=True)
+class StartSamplingConfig:
+    """Where in its clip an episode starts (reference state initialisation).
+
+    ``uniform`` is the paper's draw. ``adaptive`` splits each clip into bins of ``bin_s`` and
+    draws a bin with probability proportional to its smoothed failure rate plus a uniform
+    floor, so hard moments of a clip (the take-off of a jump) are practised more: the
+    failure-binned adaptive sampling of BeyondMimic / mjlab's tracking task.
+    """
+
+    mode: Literal["uniform", "adaptive"] = "uniform"
+    """``uniform`` (paper) or ``adaptive`` (failure-binned)."""
+    bin_s: float = 1.0
+    """Bin width (s) over which failures are counted."""
+    decay: float = 0.99
+    """Per-episode decay of a bin's failure and attempt counts (forgets solved bins)."""
+    uniform_share: float = 0.2
+    """Share of the probability spread uniformly over all bins, so no moment is starved."""
+
+    def __post_init__(self) -> None:
+        require(
+            self.mode in ("uniform", "adaptive"),
+            f"start_sampling.mode must be 'uniform' or 'adaptive', got {self.mode!r}",
+        )
+        require(
+            math.isfinite(self.bin_s) and 0.05 <= self.bin_s <= 60.0,
+            f"start_sampling.bin_s must be in [0.05, 60] s, got {self.bin_s}",
+        )
+        require(
+            0.0 < self.decay <= 1.0, f"start_sampling.decay must be in (0, 1], got {self.decay}"
+        )
+        require(
+            0.0 <= self.uniform_share <= 1.0,
+            f"start_sampling.uniform_share must be in [0, 1], got {self.uniform_share}",
+        )
+
+
+@dataclass(frozen=True)
 class TaskConfig:
     """The motion-imitation task (paper Sec. III-B)."""
 
@@ -137,8 +206,23 @@ class TaskConfig:
     early_termination: bool = True
     reward: RewardConfig = field(default_factory=RewardConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    observation_frame: Literal["world", "heading"] = field(default="world", metadata=NEW_SWITCH)
+    """``world``: positions, orientations and the CoM velocity in the origin frame (paper).
+    ``heading``: robot and reference quantities relative to the robot, in the yaw frame of its
+    base (the robot's CoM becomes its height, the reference CoM a vector from the robot's
+    CoM, rotations lose the robot's yaw), so a clip's observation stays bounded however far
+    the clip travels, and a path walked east looks like the same path walked north. The
+    body-frame reference of DeepMimic, PHC and mjlab's tracking task."""
+    termination: TerminationConfig = field(default_factory=TerminationConfig, metadata=NEW_SWITCH)
+    start_sampling: StartSamplingConfig = field(
+        default_factory=StartSamplingConfig, metadata=NEW_SWITCH
+    )
 
     def __post_init__(self) -> None:
+        require(
+            self.observation_frame in ("world", "heading"),
+            f"observation_frame must be 'world' or 'heading', got {self.observation_frame!r}",
+        )
         offsets = self.reference_offsets
         require(len(offsets) >= 1, "reference_offsets must name at least one offset")
         require(
@@ -176,6 +260,27 @@ def to_dict(config: Any) -> dict[str, Any]:
             else (list(value) if isinstance(value, tuple) else value)
         )
     return out
+
+
+def hash_dict(config: Any) -> dict[str, Any]:
+    """:func:`to_dict` without the switches (``NEW_SWITCH``) that still hold their default."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if f.metadata.get("omit_default_from_hash") and value == _default_of(f):
+            continue
+        out[f.name] = (
+            hash_dict(value)
+            if dataclasses.is_dataclass(value)
+            else (list(value) if isinstance(value, tuple) else value)
+        )
+    return out
+
+
+def _default_of(f: dataclasses.Field) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    return f.default_factory()  # type: ignore[misc]
 
 
 def from_dict(cls: type, data: Mapping[str, Any], prefix: str = "") -> Any:

@@ -109,21 +109,44 @@ def query_window(
     return current, window
 
 
-def observation(state: SimState, features: RobotFeatures, window: MotionState) -> np.ndarray:
-    """(N, layout.size) float32 observation; ``window`` as returned by :func:`query_window`."""
+def heading_rotation(base_rot: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation about z by the yaw of each base rotation (its heading frame)."""
+    yaw = np.arctan2(base_rot[:, 1, 0], base_rot[:, 0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.zeros((len(yaw), 3, 3))
+    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
+    out[:, 2, 2] = 1.0
+    return out
+
+
+def observation(
+    state: SimState,
+    features: RobotFeatures,
+    window: MotionState,
+    frame: str = "world",
+) -> np.ndarray:
+    """(N, layout.size) float32 observation; ``window`` as returned by :func:`query_window`.
+
+    ``frame="heading"`` keeps the layout and expresses its positions, rotations and the CoM
+    velocity in the robot's heading frame (see ``TaskConfig.observation_frame``).
+    """
     n = state.base_pos.shape[0]
-    reference = np.concatenate(
-        [window.joint_pos, window.base_rot.reshape(-1, 9), window.com], axis=1
-    ).reshape(n, -1)
+    com, base_rot, com_vel = features.kin.com, features.kin.base_rot, features.com_vel
+    ref_rot, ref_com = window.base_rot, window.com
+    if frame == "heading":
+        k = len(ref_com) // n
+        to_heading = np.swapaxes(heading_rotation(base_rot), 1, 2)  # world -> heading
+        per_ref = np.repeat(to_heading, k, axis=0)
+        ref_rot = per_ref @ ref_rot
+        ref_com = np.einsum("nij,nj->ni", per_ref, ref_com - np.repeat(com, k, axis=0))
+        base_rot = to_heading @ base_rot
+        com_vel = np.einsum("nij,nj->ni", to_heading, com_vel)
+        com = np.stack([np.zeros(n), np.zeros(n), com[:, 2]], axis=1)
+    reference = np.concatenate([window.joint_pos, ref_rot.reshape(-1, 9), ref_com], axis=1).reshape(
+        n, -1
+    )
     robot_part = np.concatenate(
-        [
-            features.kin.com,
-            features.kin.base_rot.reshape(n, 9),
-            state.joint_pos,
-            features.com_vel,
-            features.gyro,
-            state.joint_vel,
-        ],
+        [com, base_rot.reshape(n, 9), state.joint_pos, com_vel, features.gyro, state.joint_vel],
         axis=1,
     )
     return np.concatenate([robot_part, reference], axis=1).astype(np.float32)
