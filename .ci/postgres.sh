@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Start a throwaway PostgreSQL server on 127.0.0.1 for the registry tests and print the
+# Start a throwaway PostgreSQL server on 127.0.0.1 for the job-queue tests and print the
 # storage URL. Installs the Debian packages when the server binaries are missing.
 set -euo pipefail
 # A free port unless one is given: a server left by an earlier run must not block this one.

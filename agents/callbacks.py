@@ -18,6 +18,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from quadmimic.agents.config import TrainConfig
+from quadmimic.agents.ppo import adapt_learning_rate
 from quadmimic.agents.run_dir import MetricsTable
 
 TRAIN_KEYS = (
@@ -143,10 +144,9 @@ class IterationCallback(BaseCallback):
                     row[key] = float(np.mean([e[key] for e in self.episodes]))
         logged = self.model.logger.name_to_value
         row.update({k: float(logged[k]) for k in TRAIN_KEYS if k in logged})
-        schedule = getattr(self.model.lr_schedule, "value_schedule", self.model.lr_schedule)
-        if hasattr(schedule, "update") and "train/approx_kl" in logged:
-            row["train/learning_rate"] = schedule.rate  # the rate this update used
-            schedule.update(float(logged["train/approx_kl"]))
+        used_rate = adapt_learning_rate(self.model, logged)
+        if used_rate is not None:
+            row["train/learning_rate"] = used_rate  # the rate this update used
         if self.iteration % self.config.eval.interval == 0:
             eval_start = time.perf_counter()
             row.update(self.evaluate(self.iteration))

@@ -20,7 +20,8 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from quadmimic.agents.ppo import deterministic_policy
-from quadmimic.agents.run_dir import RunDirectory, RunError, write_atomic
+from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.assets.storage import write_atomic
 
 
 @dataclass

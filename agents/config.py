@@ -45,6 +45,7 @@ from quadmimic.envs.config import (
     to_dict,
 )
 from quadmimic.envs.registry import ENVIRONMENTS, default_config
+from quadmimic.envs.sampling import SamplerConfig
 
 
 @dataclass(frozen=True)
@@ -87,32 +88,6 @@ class PPOConfig:
         require(math.isfinite(self.log_std_init), "ppo.log_std_init must be finite")
         require(self.target_kl is None or self.target_kl > 0, "ppo.target_kl must be > 0 or None")
         require(self.desired_kl > 0, f"ppo.desired_kl must be > 0, got {self.desired_kl}")
-
-
-@dataclass(frozen=True)
-class SamplerConfig:
-    """Which clip each episode imitates (see :mod:`quadmimic.agents.samplers`)."""
-
-    name: Literal["uniform", "ams", "prioritized"] = "ams"
-    unsuccessful_share: float = 0.7  # AMS: share of episodes drawn from the unsuccessful set
-    failure_decay: float = 0.9  # prioritized: EMA decay of a clip's failure rate per episode
-    min_weight: float = 0.05  # prioritized: weight floor so solved clips stay in the mix
-    success: Literal["survived", "tracked"] = field(default="survived", metadata=NEW_SWITCH)
-    """What puts a clip in AMS's successful set at an evaluation: ``survived`` (the paper:
-    no early termination) or ``tracked`` (survived with the tracking thresholds met), so a
-    clip the policy survives by standing still stays in the unsuccessful set."""
-
-    def __post_init__(self) -> None:
-        require(
-            0.0 <= self.unsuccessful_share <= 1.0,
-            f"sampler.unsuccessful_share must be in [0, 1], got {self.unsuccessful_share}",
-        )
-        require(0.0 <= self.failure_decay < 1.0, "sampler.failure_decay must be in [0, 1)")
-        require(self.min_weight > 0.0, "sampler.min_weight must be > 0")
-        require(
-            self.success in ("survived", "tracked"),
-            f"sampler.success must be 'survived' or 'tracked', got {self.success!r}",
-        )
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,11 @@
 """``bench eval``: evaluate a run's checkpoint on any clip set, friction and backend.
 
-Results go to ``RUN/eval/<tag>.csv`` (per clip) and ``<tag>_by_type.csv``; recordings of the
-chosen clips to ``RUN/recordings/<tag>/<clip>.rrd`` with the rollout's arrays beside them
-(``<clip>.npz``: time, base pose, joints, contacts, reward terms, errors). A policy trained
-on one backend is evaluated on another by passing ``backend`` (the task, and so the
-observation, is the same).
+Results go to ``RUN/eval/<tag>.csv`` (per clip), ``<tag>_by_type.csv`` and ``<tag>.json``
+(the summary); the rollouts of the chosen clips to ``RUN/recordings/<tag>/<clip>.npz`` (time,
+base pose, joints, contacts, reward terms, errors). This writes data only: the Rerun
+recordings (``<clip>.rrd``) are made from these files by :mod:`quadmimic.reports.recordings`.
+A policy trained on one backend is evaluated on another by passing ``backend`` (the task,
+and so the observation, is the same).
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ import numpy as np
 import pandas as pd
 
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
-from quadmimic.agents.clipsets import load_clips
 from quadmimic.agents.evaluate import ClipEvaluator, summarize_by_type
-from quadmimic.agents.run_dir import RunDirectory, RunError, write_atomic
+from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory, RunError
+from quadmimic.assets.storage import write_atomic
+from quadmimic.envs.motion_library import MotionLibrary
 
 
 @dataclass
@@ -28,7 +30,7 @@ class EvalRunResult:
     tag: str
     per_clip: pd.DataFrame
     by_type: pd.DataFrame
-    recordings: list[Path]
+    rollouts: list[Path]  # the stored rollout of every recorded clip (.npz)
 
 
 def evaluate_run(
@@ -45,7 +47,7 @@ def evaluate_run(
     ckpt = load_checkpoint(run, checkpoint)
     clips = clips or config.clips
     backend = backend or config.backend
-    motions = load_clips(clips)
+    motions = MotionLibrary.from_clip_set(clips)
     names = list(motions.names)
     record_ids = [_clip_index(motions, clips, item) for item in record]
     record_ids += [i for i in range(min(record_first, len(motions))) if i not in record_ids]
@@ -69,22 +71,26 @@ def evaluate_run(
         "friction": config.task.sim.friction if friction is None else friction,
         **{k: v for k, v in result.summary().items()},
     }
-    write_atomic(run.eval_dir / f"{tag}.json", json.dumps(meta, indent=2) + "\n")
+    write_atomic(run.eval_path(tag), json.dumps(meta, indent=2) + "\n")
 
-    recordings = []
-    if record_ids:
-        from quadmimic.reports.rerun_rollout import write_rollout_recording
+    rollouts = []
+    for clip_id in record_ids:
+        path = run.recordings / tag / f"{names[clip_id]}.npz"
+        arrays = result.rollouts[clip_id].arrays()
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k.replace("/", "__"): v for k, v in arrays.items()})
+        rollouts.append(write_atomic(path, buffer.getvalue()))
+    return EvalRunResult(tag, result.per_clip, by_type, rollouts)
 
-        for clip_id in record_ids:
-            path = run.recordings / tag / f"{names[clip_id]}.rrd"
-            rollout = result.rollouts[clip_id]
-            write_rollout_recording(path, rollout, motions, clip_id)
-            # The same rollout as arrays, for plots (reports read these, not the .rrd).
-            buffer = io.BytesIO()
-            np.savez(buffer, **{k.replace("/", "__"): v for k, v in rollout.arrays().items()})
-            write_atomic(path.with_suffix(".npz"), buffer.getvalue())
-            recordings.append(path)
-    return EvalRunResult(tag, result.per_clip, by_type, recordings)
+
+def final_evaluation(run: RunDirectory) -> dict:
+    """The summary of the run's final evaluation; evaluated now if the run finished without
+    one (killed after its last checkpoint, before the evaluation was written)."""
+    final = run.final_eval()
+    if final is None:
+        evaluate_run(run, tag=FINAL_TAG)
+        final = run.final_eval()
+    return final
 
 
 def _clip_index(motions, clips: str, item: str) -> int:

@@ -17,7 +17,7 @@ import pandas as pd
 from quadmimic.agents.config import EvalConfig
 from quadmimic.envs.batched_env import BatchedImitationEnv
 from quadmimic.envs.config import TaskConfig, override
-from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.motion_library import MotionLibrary
 
 Policy = Callable[[np.ndarray], np.ndarray]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 import torch
@@ -38,12 +38,15 @@ def wrap_env(venv: VecEnv, config: TrainConfig) -> VecEnv:
 
 
 class AdaptiveKLRate:
-    """A learning-rate "schedule" that SB3 calls each update and a callback adapts.
+    """The ``adaptive_kl`` learning rate (rsl_rl's rule), all of it.
 
-    SB3 sets the optimizer's rate from ``lr_schedule(progress)`` at the start of every
-    ``train()``; :meth:`update` moves the rate from the KL that update reached, as rsl_rl
-    does. It is saved with the model (SB3 pickles the schedule), so a resumed run continues
-    with the rate it had.
+    After each update, the rate is divided by ``FACTOR`` if the update's approximate KL
+    exceeded 2 x ``desired_kl``, multiplied by it if the KL stayed under ``desired_kl`` / 2,
+    and kept within [``MIN_RATE``, ``MAX_RATE``]. SB3 sets the optimizer's rate from
+    ``lr_schedule(progress)`` at the start of every ``train()``, so this object is the
+    schedule SB3 calls, and :func:`adapt_learning_rate` moves it after each update. It is
+    saved with the model (SB3 pickles the schedule), so a resumed run continues with the
+    rate it had.
     """
 
     MIN_RATE, MAX_RATE, FACTOR = 1e-5, 1e-2, 1.5
@@ -62,17 +65,30 @@ class AdaptiveKLRate:
             self.rate = min(self.rate * self.FACTOR, self.MAX_RATE)
 
 
+def learning_rate(ppo: PPOConfig) -> float | AdaptiveKLRate:
+    """What SB3's ``learning_rate`` gets: the schedule for ``adaptive_kl``, else the constant."""
+    if ppo.learning_rate_schedule == "adaptive_kl":
+        return AdaptiveKLRate(ppo.learning_rate, ppo.desired_kl)
+    return ppo.learning_rate
+
+
+def adapt_learning_rate(model: PPO, logged: Mapping[str, float]) -> float | None:
+    """After an update: the rate it used, with the rate of the next update moved by the KL
+    it logged. None when the rate is a constant (or no KL was logged)."""
+    schedule = getattr(model.lr_schedule, "value_schedule", model.lr_schedule)
+    if not hasattr(schedule, "update") or "train/approx_kl" not in logged:
+        return None
+    used = schedule.rate
+    schedule.update(float(logged["train/approx_kl"]))
+    return used
+
+
 def build_ppo(config: TrainConfig, venv: VecEnv) -> PPO:
     ppo = config.ppo
-    rate = (
-        AdaptiveKLRate(ppo.learning_rate, ppo.desired_kl)
-        if ppo.learning_rate_schedule == "adaptive_kl"
-        else ppo.learning_rate
-    )
     return PPO(
         "MlpPolicy",
         venv,
-        learning_rate=rate,
+        learning_rate=learning_rate(ppo),
         n_steps=ppo.n_steps,
         batch_size=ppo.batch_size,
         n_epochs=ppo.n_epochs,

@@ -8,13 +8,18 @@
       checkpoints/iter_000050/  model.zip (policy + optimizer), obs_norm.npz, state.json
       eval/                per-clip and per-type evaluation tables (CSV)
       eval/training/       per-clip results of every evaluation during training (AMS's)
-      recordings/          Rerun recordings of evaluation rollouts
-      status.json          running | finished, last iteration
+      recordings/<tag>/    rollouts of recorded evaluation clips (.npz; .rrd beside them
+                           once the Rerun writer of quadmimic.reports has run)
+      status.json          running | stopped | finished, last iteration
 
-Checkpoints are written into a temporary directory and renamed into place, so a directory
-named ``iter_*`` is complete. Metric rows are appended and flushed one by one; on resume rows
-after the checkpoint's iteration (and a torn last line from a kill) are dropped, so every
-iteration appears exactly once.
+Beside the run, ``.locks/<run name>.lock`` serialises the processes that train or evaluate it.
+
+:class:`RunDirectory` owns this contract: paths, the config, the status (``is_finished``),
+the final evaluation (``final_eval``) and the lock (``lock``). Checkpoints are written into a
+temporary directory and renamed into place, so a directory named ``iter_*`` is complete.
+Metric rows are appended and flushed one by one; on resume rows after the checkpoint's
+iteration (and a torn last line from a kill) are dropped, so every iteration appears exactly
+once.
 """
 
 from __future__ import annotations
@@ -29,21 +34,15 @@ from pathlib import Path
 from typing import Any
 
 from quadmimic.agents.config import TrainConfig, load_config_text, save_config
+from quadmimic.assets.storage import file_lock, runs_dir, write_atomic
 from quadmimic.envs.config import ConfigError
+
+FINISHED = "finished"
+FINAL_TAG = "final"  # the evaluation on the training clips after the last iteration
 
 
 class RunError(RuntimeError):
     """A run directory is missing, foreign, or does not match the requested config."""
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data.encode() if isinstance(data, str) else data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 class MetricsTable:
@@ -69,9 +68,7 @@ class MetricsTable:
         if unknown:
             raise KeyError(f"metric(s) not in the table's columns: {sorted(unknown)}")
         buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerow(
-            [_cell(row.get(c)) for c in self.columns]
-        )
+        csv.writer(buffer, lineterminator="\n").writerow([_cell(row.get(c)) for c in self.columns])
         with open(self.path, "a") as f:
             f.write(buffer.getvalue())
             f.flush()
@@ -107,32 +104,28 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
+class _Entry:
+    """A file or folder of the run directory, read as a path: ``run.eval_dir``."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, run: RunDirectory, owner: type | None = None) -> Path:
+        return run.path / self.name
+
+
 class RunDirectory:
     """Paths and bookkeeping of one run."""
 
+    # -- layout (see the module docstring) ---------------------------------------------------
+    config_path = _Entry("config.json")
+    metrics_path = _Entry("metrics.csv")
+    checkpoints = _Entry("checkpoints")
+    eval_dir = _Entry("eval")
+    recordings = _Entry("recordings")
+
     def __init__(self, path: Path | str):
         self.path = Path(path)
-
-    # -- layout ----------------------------------------------------------------------------
-    @property
-    def config_path(self) -> Path:
-        return self.path / "config.json"
-
-    @property
-    def metrics_path(self) -> Path:
-        return self.path / "metrics.csv"
-
-    @property
-    def checkpoints(self) -> Path:
-        return self.path / "checkpoints"
-
-    @property
-    def eval_dir(self) -> Path:
-        return self.path / "eval"
-
-    @property
-    def recordings(self) -> Path:
-        return self.path / "recordings"
 
     # -- config ----------------------------------------------------------------------------
     def exists(self) -> bool:
@@ -159,13 +152,31 @@ class RunDirectory:
         self.path.mkdir(parents=True, exist_ok=True)
         write_atomic(self.config_path, save_config(config))
 
-    # -- status ----------------------------------------------------------------------------
+    # -- status, final evaluation, lock ------------------------------------------------------
     def status(self) -> dict[str, Any]:
         path = self.path / "status.json"
         return json.loads(path.read_text()) if path.exists() else {"state": "new"}
 
     def set_status(self, **fields: Any) -> None:
         write_atomic(self.path / "status.json", json.dumps(fields, indent=2) + "\n")
+
+    def is_finished(self) -> bool:
+        """Trained to its last iteration (its final evaluation may still be missing)."""
+        return self.status().get("state") == FINISHED
+
+    def eval_path(self, tag: str) -> Path:
+        """The summary (JSON) of evaluation ``tag``; its tables sit beside it."""
+        return self.eval_dir / f"{tag}.json"
+
+    def final_eval(self) -> dict[str, Any] | None:
+        """The summary of the final evaluation on the training clips, if it is stored."""
+        path = self.eval_path(FINAL_TAG)
+        return json.loads(path.read_text()) if path.exists() else None
+
+    def lock(self):
+        """An exclusive lock on this run (a context manager): one process trains or evaluates
+        it at a time, whichever grid, sweep or command asked."""
+        return file_lock(self.path.parent / ".locks" / f"{self.path.name}.lock")
 
     # -- checkpoints -----------------------------------------------------------------------
     def checkpoint_dir(self, iteration: int) -> Path:
@@ -201,8 +212,6 @@ class RunDirectory:
 
 def resolve_run(spec: str | Path) -> RunDirectory:
     """A run by path, or by name under the data directory's ``runs/``."""
-    from quadmimic.assets import runs_dir
-
     path = Path(spec)
     if not path.exists() and not path.is_absolute():
         path = runs_dir() / spec

@@ -19,16 +19,17 @@ import torch
 
 from quadmimic.agents.callbacks import IterationCallback, metric_columns
 from quadmimic.agents.checkpoint import load_checkpoint, restore_training, save_checkpoint
-from quadmimic.agents.clipsets import load_clips
 from quadmimic.agents.config import TrainConfig
 from quadmimic.agents.evaluate import ClipEvaluator
 from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of, wrap_env
 from quadmimic.agents.progress import Progress
-from quadmimic.agents.run_dir import MetricsTable, RunDirectory, RunError, write_atomic
-from quadmimic.agents.samplers import make_sampler
+from quadmimic.agents.run_dir import FINAL_TAG, FINISHED, MetricsTable, RunDirectory, RunError
+from quadmimic.agents.vec_env import ImitationVecEnv
+from quadmimic.assets.storage import write_atomic
+from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.registry import make
+from quadmimic.envs.sampling import make_sampler
 from quadmimic.envs.task import REWARD_TERMS
-from quadmimic.envs.vec_env import ImitationVecEnv
 
 
 @dataclass
@@ -62,7 +63,7 @@ def train(
         run.initialise(config)
 
     # The clips, the sampler that picks them, and the batched env on the chosen backend.
-    motions = load_clips(config.clips)
+    motions = MotionLibrary.from_clip_set(config.clips)
     sampler = make_sampler(config.sampler, len(motions))
     batched = make(
         config.env,
@@ -142,7 +143,7 @@ def train(
         venv.close()
     stopped_early = callback.iteration < config.iterations
     run.set_status(
-        state="stopped" if stopped_early else "finished",
+        state="stopped" if stopped_early else FINISHED,
         iteration=callback.iteration,
         checkpoint=run.latest_checkpoint(),
         train_seconds=time.perf_counter() - began,
@@ -150,5 +151,24 @@ def train(
     if final_evaluation and not stopped_early:
         from quadmimic.agents.eval_run import evaluate_run
 
-        evaluate_run(run, tag="final", record=config.record_clips)
+        evaluate_run(run, tag=FINAL_TAG, record=config.record_clips)
     return TrainResult(run, callback.iteration, stopped_early, pd.read_csv(run.metrics_path))
+
+
+def train_to_finish(
+    config: TrainConfig,
+    run_dir: Path | str,
+    progress: bool | None = False,
+    on_iteration: Callable[[int, dict[str, Any]], bool] | None = None,
+) -> bool:
+    """Train ``config`` in ``run_dir`` unless that run finished already: a new run starts, a
+    partial one resumes from its last checkpoint. Returns whether it trained.
+
+    Grids and sweeps share runs (equal configs, one directory): call this holding
+    :meth:`RunDirectory.lock`.
+    """
+    run = RunDirectory(run_dir)
+    if run.is_finished():
+        return False
+    train(config, run.path, resume=run.exists(), progress=progress, on_iteration=on_iteration)
+    return True

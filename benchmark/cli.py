@@ -11,13 +11,14 @@ bench motions ...            (quadmimic.benchmark.motions_cli)
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib
 import json
 import sys
 
+from quadmimic.assets.motions.clip import ClipFormatError
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
-from quadmimic.envs.motion.clip import ClipFormatError
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
     ConfigError,
@@ -46,6 +47,13 @@ def add_override_option(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="task config override, e.g. sim.timestep=0.001",
     )
+
+
+def request_from(cls, args: argparse.Namespace, **values):
+    """A request dataclass from parsed options: each field from the option of its name,
+    unless given in ``values``."""
+    names = [f.name for f in dataclasses.fields(cls)]
+    return cls(**{name: values[name] if name in values else getattr(args, name) for name in names})
 
 
 def _info(args: argparse.Namespace) -> int:

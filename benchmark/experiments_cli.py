@@ -24,18 +24,19 @@ def _frictions(text: str | None) -> tuple[float, ...] | None:
 
 
 def _request(args: argparse.Namespace):
-    from quadmimic.experiments.runner import RunRequest
+    from quadmimic.benchmark.cli import request_from
+    from quadmimic.experiments.grid import RunRequest
 
-    return RunRequest(
-        experiment=args.experiment,
-        preset=args.preset,
-        seeds=args.seeds,
-        backend=args.backend,
-        workers=getattr(args, "workers", 1),
-        storage=args.storage,
-        frictions=_frictions(args.frictions),
-        heartbeat_s=args.heartbeat,
+    return request_from(
+        RunRequest, args, workers=getattr(args, "workers", 1), frictions=_frictions(args.frictions)
     )
+
+
+def _record(run) -> None:
+    """After each cell: the Rerun recordings of the rollouts its evaluations stored."""
+    from quadmimic.reports.rerun_rollout import write_recordings
+
+    write_recordings(run)
 
 
 def _list(args: argparse.Namespace) -> int:
@@ -53,11 +54,11 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from quadmimic.experiments.runner import run
+    from quadmimic.experiments.grid import run
 
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
-    result = run(_request(args))
+    result = run(_request(args), after_cell=_record)
     print(json.dumps(result, indent=None if args.json else 2))
     unfinished = result["state"]["cells"] - result["state"]["cells_done"]
     if args.workers and unfinished:
@@ -67,11 +68,11 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _worker(args: argparse.Namespace) -> int:
-    from quadmimic.experiments.runner import prepare
-    from quadmimic.experiments.worker import main_log, work
+    from quadmimic.experiments.grid import prepare, work_grid
+    from quadmimic.experiments.queue import main_log
 
     _, study = prepare(_request(args))
-    done = work(study, log=main_log)
+    done = work_grid(study, after_cell=_record)
     main_log(f"worker finished: {done}")
     return 0
 
@@ -80,7 +81,7 @@ def _report(args: argparse.Namespace) -> int:
     from quadmimic.reports.report import build_report
 
     experiments = list(args.experiments)
-    if "sweep" in experiments:  # the reward-weight sweep's report (F6)
+    if "sweep" in experiments:  # the latest sweep's report
         from quadmimic.reports.sweep_report import build_sweep_report
 
         experiments.remove("sweep")
@@ -100,7 +101,11 @@ def _grid_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--storage", help="optuna storage URL (default: SQLite in the data dir)")
     parser.add_argument("--frictions", help="friction_sweep grid, e.g. 0.2,0.3,0.5,0.8,1.5")
     parser.add_argument(
-        "--heartbeat", type=int, default=20, help="seconds between worker heartbeats"
+        "--heartbeat",
+        dest="heartbeat_s",
+        type=int,
+        default=20,
+        help="seconds between worker heartbeats",
     )
 
 

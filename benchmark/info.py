@@ -22,7 +22,8 @@ PACKAGES = (
 
 
 def collect() -> dict[str, Any]:
-    from quadmimic import assets
+    from quadmimic.assets.robot.urdf import AssetNotFoundError, a1_urdf_path
+    from quadmimic.assets.storage import HOME_ENV, data_home
     from quadmimic.envs.backends import backend_import_status
 
     versions = {}
@@ -32,10 +33,10 @@ def collect() -> dict[str, Any]:
         except importlib.metadata.PackageNotFoundError:
             versions[name] = None
     try:
-        urdf = str(assets.a1_urdf_path())
-    except assets.AssetNotFoundError as exc:
+        urdf = str(a1_urdf_path())
+    except AssetNotFoundError as exc:
         urdf = f"missing: {exc}"
-    home = assets.data_home()
+    home = data_home()
     return {
         "python": platform.python_version(),
         "platform": platform.platform(),
@@ -43,7 +44,7 @@ def collect() -> dict[str, Any]:
         "backends": backend_import_status(),
         "a1_urdf": urdf,
         "data_home": str(home),
-        "data_home_from": assets.HOME_ENV + " (default ~/.quadmimic)",
+        "data_home_from": HOME_ENV + " (default ~/.quadmimic)",
         "motions_dir": str(home / "motions"),
         "runs_dir": str(home / "runs"),
     }

@@ -1,7 +1,7 @@
-"""``bench motions …``: build, check, tabulate and list motion datasets (F2).
+"""``bench motions …``: build, check, tabulate and list motion datasets.
 
 bench motions build NAME [--force]        generate a dataset (cached; resumes a killed build)
-bench motions check NAME|PATH... [--json] quality of every clip; exit 1 if any clip fails
+bench motions check SET... [--json]      quality of every clip; exit 1 if any clip fails
 bench motions table [NAME|PATH] [--markdown]   Table I recounted from the clips on disk
 bench motions list                        the known datasets and whether they are built
 bench motions import / show               (quadmimic.benchmark.motions_import_cli)
@@ -15,14 +15,14 @@ import json
 import sys
 import time
 
+from quadmimic.assets.motions.datasets import DatasetError
 from quadmimic.benchmark import motions_import_cli
-from quadmimic.envs.motion.datasets import DatasetError
 
 USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, *motions_import_cli.USER_ERRORS)
 
 
 def _build(args: argparse.Namespace) -> int:
-    from quadmimic.envs.motion import datasets
+    from quadmimic.assets.motions import datasets
 
     spec = datasets.get_spec(args.name)
     before = datasets.dataset_status(spec.name, verify=True)
@@ -46,20 +46,20 @@ def _build(args: argparse.Namespace) -> int:
 
 def _note_build(target: str) -> None:
     """Say so on stderr when a dataset named on the command line must be built first."""
-    from quadmimic.envs.motion import datasets
+    from quadmimic.assets.motions import datasets
 
     if target in datasets.DATASETS and datasets.dataset_status(target) != "built":
         print(f"bench motions: building dataset {target!r} first", file=sys.stderr)
 
 
 def _check(args: argparse.Namespace) -> int:
-    from quadmimic.envs.motion import datasets
-    from quadmimic.envs.motion.quality import check_clips, quality_table
+    from quadmimic.assets.motions.clipsets import load_clip_set
+    from quadmimic.assets.motions.quality import check_clips, quality_table
 
     results = []
     for target in args.targets:
         _note_build(target)
-        results.extend(check_clips(datasets.load_clips(target)))
+        results.extend(check_clips(load_clip_set(target)))
     failed = [r for r in results if not r.passed]
     if args.json:
         print(json.dumps([dataclasses.asdict(r) for r in results], indent=1))
@@ -75,26 +75,18 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
-def markdown_table(frame) -> str:
-    """A pandas DataFrame as a GitHub markdown table (no tabulate dependency)."""
-    header = [str(c) for c in frame.columns]
-    rows = [[str(v) for v in row] for row in frame.itertuples(index=False)]
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
 def _table(args: argparse.Namespace) -> int:
-    from quadmimic.envs.motion import datasets
+    from quadmimic.assets.motions import datasets
+    from quadmimic.reports.tables import frame_table
 
     _note_build(args.name)
     frame = datasets.table_one(args.name)
-    print(markdown_table(frame) if args.markdown else frame.to_string(index=False))
+    print("\n".join(frame_table(frame)) if args.markdown else frame.to_string(index=False))
     return 0
 
 
 def _list(args: argparse.Namespace) -> int:
-    from quadmimic.envs.motion import datasets
+    from quadmimic.assets.motions import datasets
 
     print(f"{'name':<11} {'clips':>5} {'status':<8} {'seed':>6}  description")
     for name, spec in datasets.DATASETS.items():

@@ -1,11 +1,12 @@
-"""``bench motions import`` and ``bench motions show`` (F2 part B).
+"""``bench motions import`` and ``bench motions show``.
 
 bench motions import FILE --format dog-keypoints|motion-imitation [--robot laikago]
                      [--type TYPE] [--name NAME] [--trim auto|START:END] -o OUT.npz
     Retarget a real motion file onto the A1, run the quality checks and print them. The clip
     is always written; a clip that fails a check exits with status 1 (listed, never dropped).
 bench motions show CLIP -o FILE.rrd [--no-meshes]
-    A Rerun recording of a clip: CLIP is a clip file (.npz) or DATASET/CLIPNAME.
+    A Rerun recording of a clip: CLIP is a clip file (.npz) or DATASET/CLIPNAME
+    (:func:`quadmimic.assets.motions.clipsets.resolve_clip`).
 """
 
 from __future__ import annotations
@@ -13,9 +14,8 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
-from quadmimic.envs.motion.clip import MOTION_TYPES, ClipFormatError, MotionClip
+from quadmimic.assets.motions.clip import MOTION_TYPES, ClipFormatError
 
 USER_ERRORS: tuple[type[BaseException], ...] = (ClipFormatError,)
 
@@ -35,9 +35,9 @@ def _parse_trim(text: str) -> str | tuple[int, int | None]:
 
 
 def _import(args: argparse.Namespace) -> int:
-    from quadmimic.envs.motion.clip import save_clip
-    from quadmimic.envs.motion.importers import import_motion
-    from quadmimic.envs.motion.quality import check_clip, quality_table
+    from quadmimic.assets.motions.clip import save_clip
+    from quadmimic.assets.motions.importers import import_motion
+    from quadmimic.assets.motions.quality import check_clip, quality_table
 
     start = time.perf_counter()
     clip = import_motion(
@@ -65,31 +65,8 @@ def _import(args: argparse.Namespace) -> int:
     return 0
 
 
-def resolve_clip(spec: str) -> MotionClip:
-    """A clip file path, or ``DATASET/CLIPNAME`` of a built dataset (by clip name or stem)."""
-    from quadmimic.envs.motion.clip import load_clip
-
-    path = Path(spec).expanduser()
-    if path.is_file():
-        return load_clip(path)
-    dataset, sep, clip_name = spec.partition("/")
-    if sep:
-        from quadmimic.envs.motion import datasets
-
-        if dataset in datasets.DATASETS:
-            files = datasets.clip_files(dataset, build=False)
-            for file in files:
-                if file.stem == clip_name:
-                    return load_clip(file)
-            for file in files:
-                clip = load_clip(file)
-                if clip.name == clip_name:
-                    return clip
-            raise ClipFormatError(f"dataset {dataset!r} has no clip named {clip_name!r}")
-    raise ClipFormatError(f"{spec}: no such clip file (and not DATASET/CLIPNAME)")
-
-
 def _show(args: argparse.Namespace) -> int:
+    from quadmimic.assets.motions.clipsets import resolve_clip
     from quadmimic.reports.rerun_motion import write_motion_recording
 
     clip = resolve_clip(args.clip)
@@ -105,7 +82,7 @@ def _show(args: argparse.Namespace) -> int:
 
 def register(motions_sub: argparse._SubParsersAction) -> None:
     """Add ``import`` and ``show`` to the ``bench motions`` subcommands."""
-    from quadmimic.envs.motion.importers import FORMATS, ROBOTS
+    from quadmimic.assets.motions.importers import FORMATS, ROBOTS
 
     imp = motions_sub.add_parser(
         "import", help="retarget a real motion file onto the A1 and check its quality"

@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from quadmimic.assets.motions.builtin import stand_clip, trot_clip
+from quadmimic.assets.robot.a1 import NOMINAL_POSE
 from quadmimic.envs.config import TaskConfig, override
-from quadmimic.envs.motion.builtin import stand_clip, trot_clip
-from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.registry import make
-from quadmimic.envs.robot import NOMINAL_POSE
 
 TARGET_N = 32
 TARGET_RATIO = 0.75
@@ -34,8 +34,8 @@ TARGET_RATIO = 0.75
 def _raw_mujoco_rate(config: TaskConfig, seconds: float) -> float:
     import mujoco
 
+    from quadmimic.assets.robot.kinematics import standing_height
     from quadmimic.envs.backends.mujoco_model import MujocoModelSpec, build_model, nominal_qpos
-    from quadmimic.envs.motion.builtin import standing_height
 
     sim = config.sim
     model = build_model(
@@ -57,8 +57,9 @@ def _raw_mujoco_rate(config: TaskConfig, seconds: float) -> float:
 def _raw_pybullet_rate(config: TaskConfig, seconds: float) -> float:
     import pybullet as p
 
-    from quadmimic.envs.backends.pybullet_backend import PybulletWorld, parked_state
-    from quadmimic.envs.robot import load_robot
+    from quadmimic.assets.robot.model import load_robot
+    from quadmimic.envs.backends.pybullet_backend import PybulletWorld
+    from quadmimic.envs.backends.pybullet_model import parked_state
 
     sim = config.sim
     world = PybulletWorld(_backend_params(config), np.arange(1))
@@ -214,7 +215,7 @@ def run(
         "target": {"num_envs": TARGET_N, "ratio": TARGET_RATIO, "met": target_met},
     }
     if backend == "mujoco":
-        result["raw_mj_steps_per_s"] = result["raw_engine_steps_per_s"]  # the F1 name
+        result["raw_mj_steps_per_s"] = result["raw_engine_steps_per_s"]  # its first JSON key
     return result
 
 

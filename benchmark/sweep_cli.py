@@ -18,22 +18,10 @@ USER_ERRORS = ()
 
 
 def _request(args: argparse.Namespace):
+    from quadmimic.benchmark.cli import request_from
     from quadmimic.experiments.sweep import SweepRequest
 
-    return SweepRequest(
-        name=args.sweep,
-        preset=args.preset,
-        trials=args.trials,
-        clips=args.clips,
-        budget=args.budget,
-        storage=args.storage,
-        workers=args.workers,
-        study=args.study,
-        pruner=args.pruner,
-        sampler=args.sampler,
-        backend=args.backend,
-        heartbeat_s=args.heartbeat,
-    )
+    return request_from(SweepRequest, args, name=args.sweep)
 
 
 def _trial_line(label: str, trial: dict | None) -> str:
@@ -75,14 +63,16 @@ def render(result: dict) -> str:
 def _sweep(args: argparse.Namespace) -> int:
     began = time.perf_counter()
     if args.sweep == REPORT:
+        from quadmimic.experiments.sweep import retrain_best
         from quadmimic.reports.sweep_report import build_sweep_report
 
+        if args.seeds_for_best > 0:  # train the missing seeds first; the report only reads
+            retrain_best(args.study, args.storage, args.seeds_for_best)
         path = build_sweep_report(args.study, args.out, args.storage, seeds=args.seeds_for_best)
         print(f"report: {path}")
         return 0
 
-    from quadmimic.experiments.sweep import run_sweep
-    from quadmimic.reports.sweep_report import compare_with_paper
+    from quadmimic.experiments.sweep import compare_with_paper, run_sweep
 
     if args.seeds_for_best < 0:
         raise ConfigError(f"--seeds-for-best must be >= 0, got {args.seeds_for_best}")
@@ -116,7 +106,9 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     sweep.add_argument("--pruner", help="median | halving | threshold:LOWER | none")
     sweep.add_argument("--sampler", help="tpe | random")
     sweep.add_argument("--backend", default="mujoco", help="physics backend for training")
-    sweep.add_argument("--heartbeat", type=int, default=20, help="seconds between heartbeats")
+    sweep.add_argument(
+        "--heartbeat", dest="heartbeat_s", type=int, default=20, help="seconds between heartbeats"
+    )
     sweep.add_argument(
         "--seeds-for-best",
         type=int,

@@ -13,10 +13,11 @@ USER_ERRORS = (RunError,)
 
 def _train(args: argparse.Namespace) -> int:
     from quadmimic.agents.config import config_hash, train_config
-    from quadmimic.agents.run_dir import resolve_run
+    from quadmimic.agents.run_dir import FINAL_TAG, resolve_run
     from quadmimic.agents.trainer import train
-    from quadmimic.assets import runs_dir
+    from quadmimic.assets.storage import runs_dir
     from quadmimic.envs.config import ConfigError, parse_overrides
+    from quadmimic.reports.rerun_rollout import write_recordings
 
     overrides = parse_overrides(args.override)
     if args.clips:
@@ -38,7 +39,8 @@ def _train(args: argparse.Namespace) -> int:
         path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
     print(f"run: {path}")
     result = train(config, path, resume=bool(args.resume), progress=None)
-    final = result.run.eval_dir / "final.json"
+    write_recordings(result.run)  # of the clips config.record_clips names, if any
+    final = result.run.eval_path(FINAL_TAG)
     if final.exists():
         print(final.read_text().strip())
     return 0
@@ -47,6 +49,7 @@ def _train(args: argparse.Namespace) -> int:
 def _eval(args: argparse.Namespace) -> int:
     from quadmimic.agents.eval_run import evaluate_run
     from quadmimic.agents.run_dir import resolve_run
+    from quadmimic.reports.rerun_rollout import write_recordings
 
     run = resolve_run(args.run)
     result = evaluate_run(
@@ -57,12 +60,13 @@ def _eval(args: argparse.Namespace) -> int:
         backend=args.backend,
         record=tuple(args.record or ()),
     )
+    recordings = write_recordings(run, result.rollouts)
     if args.json:
         print(result.by_type.reset_index().to_json(orient="records"))
     else:
         print(f"evaluation {result.tag} of {run.path}")
         print(result.by_type.to_string(float_format=lambda v: f"{v:.3f}"))
-        for path in result.recordings:
+        for path in recordings:
             print(f"recording: {path}")
     return 0
 

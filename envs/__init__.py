@@ -1,15 +1,16 @@
 """The A1 motion-imitation task and its simulator backends.
 
 >>> from quadmimic.envs import make, MotionLibrary
->>> from quadmimic.envs.motion.builtin import trot_clip
+>>> from quadmimic.assets.motions.builtin import trot_clip
 >>> env = make("a1_imitation", MotionLibrary([trot_clip()]), num_envs=8)
 """
 
+from quadmimic.assets.motions.clip import ClipFormatError, MotionClip, load_clip, save_clip
 from quadmimic.envs.batched_env import BatchedImitationEnv, StepResult
 from quadmimic.envs.config import ConfigError, RewardConfig, SimConfig, TaskConfig, override
-from quadmimic.envs.motion import ClipFormatError, MotionClip, MotionLibrary, load_clip, save_clip
+from quadmimic.envs.motion_library import MotionLibrary
+from quadmimic.envs.observation import ObservationLayout
 from quadmimic.envs.registry import ENVIRONMENTS, default_config, make
-from quadmimic.envs.task import ObservationLayout
 
 __all__ = [
     "ENVIRONMENTS",

@@ -11,19 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
 from quadmimic.envs.backends import BackendParams, create_backend
 from quadmimic.envs.config import TaskConfig
-from quadmimic.envs.motion.library import MotionLibrary
-from quadmimic.envs.robot import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
-from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformSampler
-from quadmimic.envs.task import (
-    ObservationLayout,
-    observation,
-    query_window,
-    reward_terms,
-    robot_features,
-    tracking_errors,
-)
+from quadmimic.envs.motion_library import MotionLibrary
+from quadmimic.envs.observation import ObservationLayout, observation
+from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformClipSampler
+from quadmimic.envs.task import query_window, reward_terms, robot_features, tracking_errors
 
 
 @dataclass
@@ -39,7 +33,7 @@ class StepResult:
 class BatchedImitationEnv:
     """The motion-imitation task for ``num_envs`` A1 robots on one backend."""
 
-    render_mode = None  # nothing renders in-process; Rerun recordings are written offline (F4)
+    render_mode = None  # nothing renders in-process; Rerun recordings are written offline
 
     def __init__(
         self,
@@ -56,7 +50,7 @@ class BatchedImitationEnv:
         self.motions = motions
         self.num_envs = num_envs
         self.layout = ObservationLayout(config.reference_offsets)
-        self.sampler = sampler or UniformSampler(len(motions))
+        self.sampler = sampler or UniformClipSampler(len(motions))
         self.rng = np.random.default_rng(seed)
         sim = config.sim
         self.backend_name = backend

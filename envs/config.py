@@ -16,43 +16,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args, get_origin
 
+from quadmimic.assets.validation import NEW_SWITCH, ConfigError, require
+from quadmimic.envs.sampling import StartSamplingConfig
+
 PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
-
-# Field metadata for a switch added after runs were first content-addressed: while the field
-# holds its default it is left out of :func:`hash_dict`, so every earlier run keeps its hash.
-NEW_SWITCH = {"omit_default_from_hash": True}
-
-
-class ConfigError(ValueError):
-    """A configuration key or value is wrong."""
-
-
-def require(condition: bool, message: str, error: type[ValueError] = ConfigError) -> None:
-    """Raise ``error(message)`` unless ``condition``: the one check every frozen config uses."""
-    if not condition:
-        raise error(message)
-
-
-def require_numbers(
-    where: str,
-    values: Mapping[str, Any],
-    *,
-    minimum: float | None = None,
-    error: type[ValueError] = ConfigError,
-) -> None:
-    """Every value must be a finite int or float (not a bool), and >= ``minimum`` if given.
-
-    ``where`` prefixes the message, e.g. ``RetargetConfig: cutoff_hz must be a number``.
-    """
-    for key, value in values.items():
-        require(
-            not isinstance(value, bool) and isinstance(value, (int, float)),
-            f"{where}: {key} must be a number, got {value!r}",
-            error,
-        )
-        require(math.isfinite(value), f"{where}: {key} must be finite, got {value}", error)
-        if minimum is not None:
-            require(value >= minimum, f"{where}: {key} must be >= {minimum}, got {value}", error)
 
 
 @dataclass(frozen=True)
@@ -155,43 +122,6 @@ class TerminationConfig:
     @property
     def active(self) -> bool:
         return self.com_error is not None or self.orientation_error is not None
-
-
-@dataclass(frozen=True)
-class StartSamplingConfig:
-    """Where in its clip an episode starts (reference state initialisation).
-
-    ``uniform`` is the paper's draw. ``adaptive`` splits each clip into bins of ``bin_s`` and
-    draws a bin with probability proportional to its smoothed failure rate plus a uniform
-    floor, so hard moments of a clip (the take-off of a jump) are practised more: the
-    failure-binned adaptive sampling of BeyondMimic / mjlab's tracking task.
-    """
-
-    mode: Literal["uniform", "adaptive"] = "uniform"
-    """``uniform`` (paper) or ``adaptive`` (failure-binned)."""
-    bin_s: float = 1.0
-    """Bin width (s) over which failures are counted."""
-    decay: float = 0.99
-    """Per-episode decay of a bin's failure and attempt counts (forgets solved bins)."""
-    uniform_share: float = 0.2
-    """Share of the probability spread uniformly over all bins, so no moment is starved."""
-
-    def __post_init__(self) -> None:
-        require(
-            self.mode in ("uniform", "adaptive"),
-            f"start_sampling.mode must be 'uniform' or 'adaptive', got {self.mode!r}",
-        )
-        require(
-            math.isfinite(self.bin_s) and 0.05 <= self.bin_s <= 60.0,
-            f"start_sampling.bin_s must be in [0.05, 60] s, got {self.bin_s}",
-        )
-        require(
-            0.0 < self.decay <= 1.0, f"start_sampling.decay must be in (0, 1], got {self.decay}"
-        )
-        require(
-            0.0 <= self.uniform_share <= 1.0,
-            f"start_sampling.uniform_share must be in [0, 1], got {self.uniform_share}",
-        )
 
 
 @dataclass(frozen=True)

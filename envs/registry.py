@@ -11,7 +11,7 @@ from typing import Any
 
 from quadmimic.envs.batched_env import BatchedImitationEnv
 from quadmimic.envs.config import ConfigError, TaskConfig, override
-from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.motion_library import MotionLibrary
 
 
 @dataclass(frozen=True)

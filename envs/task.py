@@ -1,18 +1,5 @@
-"""The imitation task of the paper (Sec. III-B), vectorised over N envs.
-
-Observation (paper: 42 + 24 x 8 = 234), in this order:
-
-=========  =====  ===================================================================
-slice      size   content
-=========  =====  ===================================================================
-com        3      robot CoM, origin (world) frame
-base_rot   9      base rotation matrix, row-major
-joint_pos  12     joint angles (FR, FL, RR, RL x hip, thigh, calf)
-com_vel    3      CoM linear velocity, world frame
-gyro       3      base angular velocity in the base frame (what the IMU gyro reads)
-joint_vel  12     joint velocities
-ref[k]     24     for each reference offset k: joint angles 12, rotation matrix 9, CoM 3
-=========  =====  ===================================================================
+"""The imitation task of the paper (Sec. III-B), vectorised over N envs: what the robot's
+state means against its reference (the observation is :mod:`quadmimic.envs.observation`).
 
 Reward terms (each reported under ``reward/<term>``):
 ``com = w1 exp(-k1 |x̄-x|²)``, ``orientation = w2 exp(-k2 |R̄-R|²_F)``,
@@ -25,53 +12,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmimic.envs.backends.base import SimState
+from quadmimic.assets.robot.kinematics import Kinematics, com_velocity, forward_kinematics
+from quadmimic.assets.robot.model import RobotDescription
 from quadmimic.envs.config import RewardConfig
-from quadmimic.envs.kinematics import Kinematics, com_velocity, forward_kinematics
-from quadmimic.envs.motion.library import MotionLibrary, MotionState
-from quadmimic.envs.robot import RobotDescription
+from quadmimic.envs.motion_library import MotionLibrary
+from quadmimic.envs.state import MotionState, SimState
 
-ROBOT_FIELDS = (
-    ("com", 3),
-    ("base_rot", 9),
-    ("joint_pos", 12),
-    ("com_vel", 3),
-    ("gyro", 3),
-    ("joint_vel", 12),
-)
-REFERENCE_FIELDS = (("joint_pos", 12), ("base_rot", 9), ("com", 3))
 REWARD_TERMS = ("com", "orientation", "feet")
-
-
-@dataclass(frozen=True)
-class ObservationLayout:
-    """Named slices of the observation vector for a given set of reference offsets."""
-
-    reference_offsets: tuple[float, ...]
-
-    @property
-    def robot_size(self) -> int:
-        return sum(size for _, size in ROBOT_FIELDS)
-
-    @property
-    def reference_size(self) -> int:
-        return sum(size for _, size in REFERENCE_FIELDS)
-
-    @property
-    def size(self) -> int:
-        return self.robot_size + self.reference_size * len(self.reference_offsets)
-
-    def slices(self) -> dict[str, slice]:
-        """``{"com": slice(0, 3), ..., "ref[0].joint_pos": slice(42, 54), ...}``."""
-        out, start = {}, 0
-        for name, size in ROBOT_FIELDS:
-            out[name] = slice(start, start + size)
-            start += size
-        for k in range(len(self.reference_offsets)):
-            for name, size in REFERENCE_FIELDS:
-                out[f"ref[{k}].{name}"] = slice(start, start + size)
-                start += size
-        return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,53 +50,7 @@ def query_window(
     query_times = np.concatenate([times, (times[:, None] + np.asarray(offsets)).ravel()])
     query_clips = np.concatenate([clip_ids, np.repeat(clip_ids, k)])
     ref = motions.query(query_clips, query_times)
-    fields = ref.__dataclass_fields__
-    current = MotionState(*(getattr(ref, f)[:n] for f in fields))
-    window = MotionState(*(getattr(ref, f)[n:] for f in fields))
-    return current, window
-
-
-def heading_rotation(base_rot: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation about z by the yaw of each base rotation (its heading frame)."""
-    yaw = np.arctan2(base_rot[:, 1, 0], base_rot[:, 0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros((len(yaw), 3, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
-    out[:, 2, 2] = 1.0
-    return out
-
-
-def observation(
-    state: SimState,
-    features: RobotFeatures,
-    window: MotionState,
-    frame: str = "world",
-) -> np.ndarray:
-    """(N, layout.size) float32 observation; ``window`` as returned by :func:`query_window`.
-
-    ``frame="heading"`` keeps the layout and expresses its positions, rotations and the CoM
-    velocity in the robot's heading frame (see ``TaskConfig.observation_frame``).
-    """
-    n = state.base_pos.shape[0]
-    com, base_rot, com_vel = features.kin.com, features.kin.base_rot, features.com_vel
-    ref_rot, ref_com = window.base_rot, window.com
-    if frame == "heading":
-        k = len(ref_com) // n
-        to_heading = np.swapaxes(heading_rotation(base_rot), 1, 2)  # world -> heading
-        per_ref = np.repeat(to_heading, k, axis=0)
-        ref_rot = per_ref @ ref_rot
-        ref_com = np.einsum("nij,nj->ni", per_ref, ref_com - np.repeat(com, k, axis=0))
-        base_rot = to_heading @ base_rot
-        com_vel = np.einsum("nij,nj->ni", to_heading, com_vel)
-        com = np.stack([np.zeros(n), np.zeros(n), com[:, 2]], axis=1)
-    reference = np.concatenate([window.joint_pos, ref_rot.reshape(-1, 9), ref_com], axis=1).reshape(
-        n, -1
-    )
-    robot_part = np.concatenate(
-        [com, base_rot.reshape(n, 9), state.joint_pos, com_vel, features.gyro, state.joint_vel],
-        axis=1,
-    )
-    return np.concatenate([robot_part, reference], axis=1).astype(np.float32)
+    return ref.take(slice(None, n)), ref.take(slice(n, None))
 
 
 def reward_terms(

@@ -3,156 +3,151 @@
 from __future__ import annotations
 
 from quadmimic.envs.config import ConfigError
-from quadmimic.experiments.spec import Evaluation, Experiment, Preset, Variant
+from quadmimic.experiments.spec import (
+    Evaluation,
+    Experiment,
+    Preset,
+    ReportSpec,
+    Variant,
+    by_name,
+)
 
-PRESETS: dict[str, Preset] = {
-    p.name: p
-    for p in (
-        Preset(
-            "smoke",
-            "seconds per cell: CI and the README's first command",
-            clips={
-                "train": "smoke",
-                "validation": "smoke",
-                "star": "smoke:random_mixed",  # no 4 s star exists: a mixed clip stands in
-                "multi_jump": "smoke:jump",
-            },
-            iterations=4,
-            overrides={
-                "num_envs": 8,
-                "ppo.n_steps": 16,
-                "ppo.batch_size": 64,
-                "ppo.n_epochs": 2,
-                "eval.interval": 2,
-                "checkpoint_every": 1,
-            },
-        ),
-        Preset(
-            "nightly",
-            "the nightly CI: every analysis on the reduced clip set within 60 min on 2 cores",
-            clips={
-                "train": "nightly",
-                "validation": "validation:random_mixed",
-                "star": "validation:star",
-                "multi_jump": "nightly:jump",
-            },
-            iterations=300,
-            overrides={"eval.interval": 60, "checkpoint_every": 30},
-        ),
-        Preset(
-            "paper",
-            "the paper's scale: 701 clips, AMS every 200 iterations, 3 seeds (days on 2 cores)",
-            clips={
-                "train": "paper",
-                "validation": "validation:random_mixed",
-                "star": "validation:star",
-                "multi_jump": "paper:jump",
-            },
-            iterations=20_000,
-            seeds=3,
-            overrides={"eval.interval": 200, "checkpoint_every": 500},
-        ),
-    )
-}
+PRESETS: dict[str, Preset] = by_name(
+    Preset(
+        "smoke",
+        "seconds per cell: CI and the README's first command",
+        clips={
+            "train": "smoke",
+            "validation": "smoke",
+            "star": "smoke:random_mixed",  # no 4 s star exists: a mixed clip stands in
+            "multi_jump": "smoke:jump",
+        },
+        iterations=4,
+        overrides={
+            "num_envs": 8,
+            "ppo.n_steps": 16,
+            "ppo.batch_size": 64,
+            "ppo.n_epochs": 2,
+            "eval.interval": 2,
+            "checkpoint_every": 1,
+        },
+    ),
+    Preset(
+        "nightly",
+        "the nightly CI: every analysis on the reduced clip set within 60 min on 2 cores",
+        clips={
+            "train": "nightly",
+            "validation": "validation:random_mixed",
+            "star": "validation:star",
+            "multi_jump": "nightly:jump",
+        },
+        iterations=300,
+        overrides={"eval.interval": 60, "checkpoint_every": 30},
+    ),
+    Preset(
+        "paper",
+        "the paper's scale: 701 clips, AMS every 200 iterations, 3 seeds (days on 2 cores)",
+        clips={
+            "train": "paper",
+            "validation": "validation:random_mixed",
+            "star": "validation:star",
+            "multi_jump": "paper:jump",
+        },
+        iterations=20_000,
+        seeds=3,
+        overrides={"eval.interval": 200, "checkpoint_every": 500},
+    ),
+)
 
 OURS = Variant("ours", "ours: past+future window, offsets from nominal, AMS")
+ACTION_PRIOR = Variant(
+    "action_prior", "offsets from the reference", {"env": "a1_imitation_action_prior"}
+)
 TRAIN_SET = Evaluation("train", clips="train")
 
-EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e
-    for e in (
-        Experiment(
-            "obs_window",
-            "Observation window: past + future reference vs the current frame only",
-            "Fig. 7 (Sec. V-A): with the past+future window the CoM height of a five-jump clip "
-            "is tracked better already at iteration 22k; at 240k ours tracks all five jumps "
-            "while the current-frame policy misses the last one",
-            variants=(
-                OURS,
-                Variant(
-                    "current_frame",
-                    "current reference frame only",
-                    {"env": "a1_imitation_current_frame"},
-                ),
-            ),
-            evaluations=(
-                TRAIN_SET,
-                Evaluation(
-                    "multi_jump", clips="multi_jump", checkpoints=(0.1, 1.0), record=1
-                ),
+EXPERIMENTS: dict[str, Experiment] = by_name(
+    Experiment(
+        "obs_window",
+        "Observation window: past + future reference vs the current frame only",
+        "Fig. 7 (Sec. V-A): with the past+future window the CoM height of a five-jump clip "
+        "is tracked better already at iteration 22k; at 240k ours tracks all five jumps "
+        "while the current-frame policy misses the last one",
+        variants=(
+            OURS,
+            Variant(
+                "current_frame",
+                "current reference frame only",
+                {"env": "a1_imitation_current_frame"},
             ),
         ),
-        Experiment(
-            "action_prior",
-            "Action space: offsets from the nominal pose vs offsets from the reference",
-            "Sec. V-B: without the action prior (offsets from the nominal pose) the policy is "
-            "much more robust; both trained at friction 0.8 (robustness: friction_sweep)",
-            variants=(
-                OURS,
-                Variant(
-                    "action_prior",
-                    "offsets from the reference",
-                    {"env": "a1_imitation_action_prior"},
-                ),
-            ),
-            evaluations=(TRAIN_SET,),
+        evaluations=(
+            TRAIN_SET,
+            Evaluation("multi_jump", clips="multi_jump", checkpoints=(0.1, 1.0), record=1),
         ),
-        Experiment(
-            "friction_sweep",
-            "Friction robustness of both action spaces on the star trace",
-            "Fig. 9 (Sec. V-B): trained at friction 0.8, evaluated at 0.3 and 1.5 on the star "
-            "trace, ours completes it; the action-prior policy has larger tracking errors and "
-            "even ends early",
-            variants=(
-                OURS,
-                Variant(
-                    "action_prior",
-                    "offsets from the reference",
-                    {"env": "a1_imitation_action_prior"},
-                ),
-            ),
-            evaluations=(
-                Evaluation("star", clips="star", frictions=(0.3, 0.8, 1.5), record=1),
-            ),
+        report=ReportSpec(summary="jump_tracking"),
+    ),
+    Experiment(
+        "action_prior",
+        "Action space: offsets from the nominal pose vs offsets from the reference",
+        "Sec. V-B: without the action prior (offsets from the nominal pose) the policy is "
+        "much more robust; both trained at friction 0.8 (robustness: friction_sweep)",
+        variants=(
+            OURS,
+            ACTION_PRIOR,
         ),
-        Experiment(
-            "ams",
-            "Adaptive Motion Sampling vs uniform (and prioritized) sampling",
-            "Fig. 10 (Sec. V-C): AMS has a slightly lower average episodic reward (it samples "
-            "harder clips more often) but far fewer failed clips out of 701 than uniform",
-            variants=(
-                OURS,
-                Variant("uniform", "uniform sampling", {"sampler.name": "uniform"}),
-                Variant(
-                    "prioritized", "failure-prioritized sampling", {"sampler.name": "prioritized"}
-                ),
-            ),
-            evaluations=(TRAIN_SET,),
+        evaluations=(TRAIN_SET,),
+    ),
+    Experiment(
+        "friction_sweep",
+        "Friction robustness of both action spaces on the star trace",
+        "Fig. 9 (Sec. V-B): trained at friction 0.8, evaluated at 0.3 and 1.5 on the star "
+        "trace, ours completes it; the action-prior policy has larger tracking errors and "
+        "even ends early",
+        variants=(
+            OURS,
+            ACTION_PRIOR,
         ),
-        Experiment(
-            "diverse",
-            "One policy for the whole clip set",
-            "Sec. IV-B: one policy (AMS) tracks all 701 clips and ≈ 90 % of the 47 long random "
-            "mixed validation clips; the 40 s star trace is tracked to its end although "
-            "training episodes are 10 s",
-            variants=(OURS,),
-            evaluations=(
-                TRAIN_SET,
-                Evaluation("validation", clips="validation"),
-                Evaluation("star", clips="star", record=1),
-            ),
+        evaluations=(Evaluation("star", clips="star", frictions=(0.3, 0.8, 1.5), record=1),),
+        report=ReportSpec(summary="star_frictions", training_curves=False, type_table=False),
+    ),
+    Experiment(
+        "ams",
+        "Adaptive Motion Sampling vs uniform (and prioritized) sampling",
+        "Fig. 10 (Sec. V-C): AMS has a slightly lower average episodic reward (it samples "
+        "harder clips more often) but far fewer failed clips out of 701 than uniform",
+        variants=(
+            OURS,
+            Variant("uniform", "uniform sampling", {"sampler.name": "uniform"}),
+            Variant("prioritized", "failure-prioritized sampling", {"sampler.name": "prioritized"}),
         ),
-        Experiment(
-            "sim2sim",
-            "Sim-to-sim: trained on one physics engine, evaluated on the other",
-            "not in the paper (it trains in RaiSim only); here: whether success carries over "
-            "between MuJoCo's soft contacts and PyBullet's rigid ones",
-            variants=(OURS,),
-            evaluations=(Evaluation("train", clips="train", backends=("all",)),),
-            train_backends=("mujoco", "pybullet"),
+        evaluations=(TRAIN_SET,),
+        report=ReportSpec(summary="sampling"),
+    ),
+    Experiment(
+        "diverse",
+        "One policy for the whole clip set",
+        "Sec. IV-B: one policy (AMS) tracks all 701 clips and ≈ 90 % of the 47 long random "
+        "mixed validation clips; the 40 s star trace is tracked to its end although "
+        "training episodes are 10 s",
+        variants=(OURS,),
+        evaluations=(
+            TRAIN_SET,
+            Evaluation("validation", clips="validation"),
+            Evaluation("star", clips="star", record=1),
         ),
-    )
-}
+        report=ReportSpec(summary="generalisation", training_curves=False),
+    ),
+    Experiment(
+        "sim2sim",
+        "Sim-to-sim: trained on one physics engine, evaluated on the other",
+        "not in the paper (it trains in RaiSim only); here: whether success carries over "
+        "between MuJoCo's soft contacts and PyBullet's rigid ones",
+        variants=(OURS,),
+        evaluations=(Evaluation("train", clips="train", backends=("all",)),),
+        train_backends=("mujoco", "pybullet"),
+        report=ReportSpec(summary="cross_backend", training_curves=False, type_table=False),
+    ),
+)
 
 ALL = "all"
 

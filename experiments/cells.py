@@ -16,8 +16,7 @@ from typing import Any
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
 from quadmimic.agents.eval_run import evaluate_run
 from quadmimic.agents.run_dir import RunDirectory
-from quadmimic.agents.trainer import train
-from quadmimic.assets import file_lock
+from quadmimic.agents.trainer import train_to_finish
 from quadmimic.envs.backends import available_backends
 from quadmimic.envs.config import to_dict
 from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
@@ -146,19 +145,19 @@ def checkpoint_for(run: RunDirectory, fraction: float, iterations: int) -> int:
 
 
 def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict[str, Any]:
-    """Train (resume / reuse) and evaluate one cell; returns what was done and the results."""
-    run_path = runs_root / cell.key
-    run = RunDirectory(run_path)
+    """Train (resume / reuse) and evaluate one cell; returns what was done and the results.
+
+    Only data is written (the rollouts of recorded clips included); the Rerun recordings of
+    those rollouts are made by :mod:`quadmimic.reports.recordings`.
+    """
+    run = RunDirectory(runs_root / cell.key)
     done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
-    # One process at a time per run directory: two grids may share a run.
-    with file_lock(runs_root / ".locks" / f"{cell.key}.lock"):
-        if run.status().get("state") != "finished":
-            train(cell.config, run_path, resume=run.exists(), progress=progress)
-            done["trained"] = True
+    with run.lock():  # two grids (or a grid and a sweep) may share a run
+        done["trained"] = train_to_finish(cell.config, run.path, progress=progress)
         for job in cell.evals:
             iteration = checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations)
             tag = job.tag(iteration)
-            if (run.eval_dir / f"{tag}.json").exists():
+            if run.eval_path(tag).exists():
                 continue
             evaluate_run(
                 run,
@@ -170,7 +169,7 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
                 tag=tag,
             )
             done["evaluated"].append(tag)
-    final = run.eval_dir / "final.json"
-    if final.exists():
-        done["final"] = json.loads(final.read_text())
+    final = run.final_eval()
+    if final is not None:
+        done["final"] = final
     return done

@@ -19,6 +19,13 @@ from quadmimic.envs.config import require
 CLIP_ROLES = ("train", "validation", "star", "multi_jump")
 
 
+def by_name(*items: Any) -> dict[str, Any]:
+    """``{item.name: item}`` in order: a catalogue of presets, experiments or sweeps."""
+    out = {item.name: item for item in items}
+    require(len(out) == len(items), f"two entries share a name: {[i.name for i in items]}")
+    return out
+
+
 def _frozen_items(mapping: Mapping[str, Any] | tuple) -> tuple[tuple[str, Any], ...]:
     items = mapping.items() if isinstance(mapping, Mapping) else mapping
     return tuple(sorted((str(k), v) for k, v in items))
@@ -85,15 +92,51 @@ class Preset:
         return dict(self.clips)[role]
 
 
+# The kinds of "here:" summary ``bench report`` writes (quadmimic.reports.report.SUMMARIES):
+REPORT_SUMMARIES = (
+    "success",  # survived / tracked share of the training clips per variant
+    "jump_tracking",  # CoM height on the jump clip at each checkpoint of "multi_jump"
+    "star_frictions",  # the "star" evaluations per friction: episode end, CoM error, paths
+    "sampling",  # failed clips at the last evaluation and the episodic reward per variant
+    "generalisation",  # training clips, the "validation" set and the "star" trace
+    "cross_backend",  # every "train" evaluation as trained-on x evaluated-on
+)
+
+
+@dataclass(frozen=True)
+class ReportSpec:
+    """How ``bench report`` presents an experiment: a new experiment picks these, nothing in
+    the report keys on experiment names."""
+
+    summary: str = "success"
+    """The kind of the section's "here:" line, with the figures and tables that belong to it
+    (one of :data:`REPORT_SUMMARIES`)."""
+    training_curves: bool = True
+    """The reward and failed-clips curves of every variant (paper Fig. 10's layout): they say
+    something wherever the variants differ in how they train."""
+    type_table: bool = True
+    """Survived / tracked per motion type of the training clips at the final checkpoint, one
+    column per variant; off where the experiment is about other clips (the star trace) or
+    other engines."""
+
+    def __post_init__(self) -> None:
+        require(
+            self.summary in REPORT_SUMMARIES,
+            f"report summary {self.summary!r} is not one of {', '.join(REPORT_SUMMARIES)}",
+        )
+
+
 @dataclass(frozen=True)
 class Experiment:
+    """One analysis: the variants it compares, what it evaluates and how it is reported."""
+
     name: str
     title: str
     paper_claim: str
     variants: tuple[Variant, ...]
     evaluations: tuple[Evaluation, ...] = ()
     train_backends: tuple[str, ...] = ("default",)  # "default": the --backend of bench run
-    figures: tuple[str, ...] = field(default=())
+    report: ReportSpec = field(default_factory=ReportSpec)
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]

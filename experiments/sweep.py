@@ -1,58 +1,70 @@
-"""``bench sweep``: an optuna study over a sweep definition, in the registry's storage.
+"""``bench sweep``: an optuna study over a sweep definition, in the job queue's storage.
 
 Each trial trains one run with the sampled constants (seed fixed by the definition) in its
 content-addressed directory ``runs/<config hash>/``, reports ``tracked − 0.5·CoM error`` at
 every evaluation so the pruner can stop it, and ends COMPLETE (value from the final
-evaluation) or PRUNED. The study lives beside the F5 grids, with the same heartbeats:
+evaluation) or PRUNED. The study lives in the queue beside the experiment grids, with the
+same heartbeats:
 
 - resume: a killed worker's RUNNING trial goes stale after the grace period, is failed and
   re-enqueued with its parameters (``RetryHeartbeatStaleTrialCallback``); the retry finds the
   run directory and continues from its last checkpoint. Rerunning the command continues the
   study to its target.
-- workers (processes or machines on one ``--storage``) each loop: stop when COMPLETE + PRUNED
-  reaches the target; wait while RUNNING trials would reach it; else ask for a trial. A trial
-  with ``target`` counted trials (COMPLETE, PRUNED, RUNNING) numbered before it is surplus, and
-  one with an earlier counted trial of the same run is a duplicate: both are told FAIL with a
-  ``skipped`` reason and train nothing, so the study never holds two runs of equal params.
+- workers (processes or machines on one ``--storage``) each run the queue's work loop
+  (:func:`quadmimic.experiments.queue.work`) over :class:`TrialJobs`: stop when COMPLETE +
+  PRUNED reaches the target; wait while RUNNING trials would reach it; else ask for a trial.
+  A trial with ``target`` counted trials (COMPLETE, PRUNED, RUNNING) numbered before it is
+  surplus, and one with an earlier counted trial of the same run is a duplicate: both are
+  told FAIL with a ``skipped`` reason and train nothing, so the study never holds two runs of
+  equal params.
+- re-training (:func:`compare_with_paper`, :func:`retrain_best`): the best and the paper's
+  constants with more seeds, each seed one content-addressed run, for a confidence interval
+  of the improvement (``bench sweep --seeds-for-best``, the sweep report).
 """
 
 from __future__ import annotations
 
-import contextlib
-import json
 import math
-import os
-import socket
-import subprocess
-import sys
 import time
 import warnings
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import optuna
 import pandas as pd
-from optuna.storages import fail_stale_trials
 from optuna.trial import TrialState
 
 from quadmimic.agents.config import config_hash
-from quadmimic.agents.run_dir import RunDirectory
-from quadmimic.agents.trainer import train
-from quadmimic.assets import file_lock, runs_dir
+from quadmimic.agents.eval_run import final_evaluation
+from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.agents.trainer import train_to_finish
+from quadmimic.assets.storage import runs_dir
 from quadmimic.envs.config import ConfigError
-from quadmimic.experiments.registry import (
+from quadmimic.experiments.cells import Cell, run_cell
+from quadmimic.experiments.queue import (
     DEFAULT_HEARTBEAT_S,
-    Heartbeat,
+    SKIPPED,
+    WAIT,
+    Log,
     default_storage_url,
+    main_log,
     open_storage,
-    trial_state_counts,
+    spawn_workers,
+    state_counts,
+    work,
 )
-from quadmimic.experiments.sweep_space import SweepSetup, make_setup, objective_value
-from quadmimic.experiments.worker import main_log
+from quadmimic.experiments.stats import mean_ci
+from quadmimic.experiments.sweep_space import (
+    STUDY_PREFIX,
+    SweepSetup,
+    make_setup,
+    objective_value,
+    setup_from_attrs,
+)
 
 COUNTED = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
-MAX_FAILURES_IN_ROW = 3  # a trial failing three times running is a bug, not bad luck
 
 
 @dataclass(frozen=True)
@@ -103,7 +115,7 @@ def open_sweep(request: SweepRequest) -> tuple[optuna.Study, SweepSetup]:
         storage=open_storage(request.storage, request.heartbeat_s),
         load_if_exists=True,
         direction="maximize",
-        sampler=setup.make_sampler(),
+        sampler=setup.make_optuna_sampler(),
         pruner=setup.make_pruner(),
     )
     stored = study.user_attrs.get("base_key")
@@ -122,13 +134,7 @@ def open_sweep(request: SweepRequest) -> tuple[optuna.Study, SweepSetup]:
 
 
 def _states(study: optuna.Study) -> dict[str, int]:
-    trials = study.get_trials(deepcopy=False)
-    counts = trial_state_counts(trials)
-    counts["skipped"] = sum(
-        1 for t in trials if t.state == TrialState.FAIL and "skipped" in t.user_attrs
-    )
-    counts["fail"] -= counts["skipped"]
-    return counts
+    return state_counts(study.get_trials(deepcopy=False))
 
 
 def _earlier(study: optuna.Study, trial: optuna.Trial) -> list[optuna.trial.FrozenTrial]:
@@ -165,35 +171,25 @@ class _Reporter:
         return False
 
 
-def _final(run: RunDirectory) -> dict[str, Any]:
-    path = run.eval_dir / "final.json"
-    if not path.exists():  # finished but killed before its final evaluation was written
-        from quadmimic.agents.eval_run import evaluate_run
-
-        evaluate_run(run, tag="final")
-    return json.loads(path.read_text())
-
-
 def run_trial(trial: optuna.Trial, setup: SweepSetup, runs_root: Path) -> dict[str, Any]:
     """Train (resume, reuse) the trial's run; raises ``optuna.TrialPruned`` if pruned."""
     config = setup.config(trial.params)
     key = config_hash(config)
     run = RunDirectory(runs_root / key)
     reporter = _Reporter(trial)
-    with file_lock(runs_root / ".locks" / f"{key}.lock"):
-        finished = run.status().get("state") == "finished"
+    with run.lock():
         if run.metrics_path.exists():
             # A retried or reused run: replay its stored evaluations (those train() keeps).
-            last = math.inf if finished else (run.latest_checkpoint() or 0)
+            last = math.inf if run.is_finished() else (run.latest_checkpoint() or 0)
             for row in pd.read_csv(run.metrics_path).to_dict("records"):
                 if row["iteration"] <= last and reporter(int(row["iteration"]), row):
                     break
-        if reporter.pruned_at is None and not finished:
-            train(config, run.path, resume=run.exists(), progress=False, on_iteration=reporter)
+        if reporter.pruned_at is None:
+            train_to_finish(config, run.path, progress=False, on_iteration=reporter)
         if reporter.pruned_at is not None:
             trial.set_user_attr("pruned_at", reporter.pruned_at)
             raise optuna.TrialPruned(f"pruned at iteration {reporter.pruned_at}")
-        final = _final(run)
+        final = final_evaluation(run)
     return {
         "tracked": int(final["eval/tracked"]),
         "clips": int(final["eval/clips"]),
@@ -206,7 +202,7 @@ def _params_text(params: dict[str, float]) -> str:
 
 
 def _skip(study: optuna.Study, trial: optuna.Trial, reason: str, log, who: str) -> str:
-    trial.set_user_attr("skipped", reason)
+    trial.set_user_attr(SKIPPED, reason)
     study.tell(trial, state=TrialState.FAIL)
     log(f"{who}: trial {trial.number} skipped ({reason})")
     return "skipped"
@@ -249,45 +245,38 @@ def _one_trial(
     return "complete"
 
 
-def work(
+class TrialJobs:
+    """The sweep's jobs for :func:`~quadmimic.experiments.queue.work`: trials asked of the
+    study's sampler until COMPLETE + PRUNED reaches the target."""
+
+    outcomes = ("complete", "pruned", "failed", "skipped")
+    max_failures_in_row = 3  # a trial failing three times running is a bug, not bad luck
+
+    def __init__(self, setup: SweepSetup, runs_root: Path):
+        self.setup, self.runs_root = setup, runs_root
+
+    def next_trial(self, study: optuna.Study):
+        counts = _states(study)
+        finished = counts["complete"] + counts["pruned"]
+        if finished >= self.setup.trials:
+            return None
+        if finished + counts["running"] >= self.setup.trials:
+            return WAIT  # others' trials would reach the target, unless one dies
+        return _ask(study, self.setup)
+
+    def run(self, study: optuna.Study, trial: optuna.Trial, who: str, log: Log) -> dict[str, int]:
+        return {_one_trial(study, self.setup, trial, self.runs_root, who, log): 1}
+
+
+def work_sweep(
     study: optuna.Study,
     setup: SweepSetup,
     runs_root: Path | None = None,
     poll_s: float = 1.0,
-    log=main_log,
+    log: Log = main_log,
 ) -> dict[str, int]:
     """Add trials to ``study`` until COMPLETE + PRUNED reaches the target; returns counts."""
-    runs_root = Path(runs_root or runs_dir())
-    who = f"worker {socket.gethostname()}:{os.getpid()}"
-    done = {"complete": 0, "pruned": 0, "failed": 0, "skipped": 0}
-    failures = 0
-    while True:
-        fail_stale_trials(study)
-        counts = _states(study)
-        finished = counts["complete"] + counts["pruned"]
-        if finished >= setup.trials:
-            return done
-        if finished + counts["running"] >= setup.trials:
-            time.sleep(poll_s)  # others' trials would reach the target, unless one dies
-            continue
-        trial = _ask(study, setup)
-        with Heartbeat(study._storage, trial._trial_id):
-            try:
-                done[_one_trial(study, setup, trial, runs_root, who, log)] += 1
-                failures = 0
-            except optuna.exceptions.UpdateFinishedTrialError:
-                # Another worker saw no heartbeat for the grace period and failed (and
-                # re-enqueued) this trial; the retry reuses the run this worker trained.
-                log(f"{who}: trial {trial.number} was failed as stale meanwhile; retried")
-            except Exception as exc:  # one failing trial must not take the worker down
-                with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
-                    trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
-                    study.tell(trial, state=TrialState.FAIL)
-                done["failed"] += 1
-                failures += 1
-                log(f"{who}: trial {trial.number} failed: {type(exc).__name__}: {exc}")
-                if failures >= MAX_FAILURES_IN_ROW:
-                    raise
+    return work(study, TrialJobs(setup, Path(runs_root or runs_dir())), poll_s, log)
 
 
 def worker_args(request: SweepRequest, study: optuna.Study, setup: SweepSetup) -> list[str]:
@@ -319,20 +308,41 @@ def run_sweep(request: SweepRequest, runs_root: Path | None = None, log=main_log
     )
     worked: dict[str, Any] = {}
     if request.workers == 1:
-        worked = work(study, setup, runs_root, log=log)
+        worked = work_sweep(study, setup, runs_root, log=log)
     elif request.workers > 1:
-        command = [sys.executable, "-m", "quadmimic.benchmark.cli", "sweep"]
-        args = worker_args(request, study, setup)
         # Their per-trial lines go to stderr; the summary printed is this process's.
-        procs = [
-            subprocess.Popen([*command, *args], stdout=subprocess.DEVNULL)
-            for _ in range(request.workers)
-        ]
-        worked = {"worker_exit_codes": [p.wait() for p in procs]}
+        args = ["sweep", *worker_args(request, study, setup)]
+        worked = {"worker_exit_codes": spawn_workers(args, request.workers, quiet=True)}
     result = summarize(study, setup)
     result["worked"] = worked
     result["wall_s"] = round(time.perf_counter() - began, 1)
     return result
+
+
+def latest_sweep(storage) -> str:
+    """The most recently started sweep study in ``storage``."""
+    summaries = [
+        s
+        for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
+        if s.study_name.startswith(STUDY_PREFIX)
+    ]
+    if not summaries:
+        raise RunError("no sweep in this storage yet: run `bench sweep reward_weights` first")
+    started = [s for s in summaries if s.datetime_start is not None] or summaries
+    return max(started, key=lambda s: (s.datetime_start or datetime.min, s._study_id)).study_name
+
+
+def load_sweep(
+    study_name: str | None, storage: str | None = None
+) -> tuple[optuna.Study, SweepSetup]:
+    """A stored sweep (default: the latest one in ``storage``) and the setup it was made with."""
+    rdb = open_storage(storage)
+    name = study_name or latest_sweep(rdb)
+    try:
+        study = optuna.load_study(study_name=name, storage=rdb)
+    except KeyError as exc:
+        raise RunError(f"no study {name!r} in {storage or default_storage_url()}") from exc
+    return study, setup_from_attrs(study.user_attrs)
 
 
 def _trial_summary(t: optuna.trial.FrozenTrial) -> dict[str, Any]:
@@ -359,3 +369,77 @@ def summarize(study: optuna.Study, setup: SweepSetup) -> dict[str, Any]:
         "best": _trial_summary(study.best_trial) if complete else None,
         "paper": _trial_summary(paper_trial) if paper_trial else None,
     }
+
+
+# -- re-training the best constants with several seeds -----------------------------------------
+def compare_with_paper(
+    setup: SweepSetup,
+    params: dict[str, float],
+    seeds: int,
+    runs_root: Path | None = None,
+    train_missing: bool = True,
+    log=main_log,
+) -> dict[str, Any]:
+    """``params`` vs the paper's constants on the same seeds: tracked clips, mean ± 95 % CI.
+
+    Seeds are ``definition.seed + 0..seeds-1``; the first is the sweep's own run of each
+    (reused, not retrained). Without ``train_missing`` a seed with no finished run is not
+    trained and its row has ``tracked`` None. The improvement's interval is over the
+    per-seed differences (paired by seed).
+    """
+    root = Path(runs_root or runs_dir())
+
+    def final_rows(constants: dict[str, float], label: str) -> list[dict]:
+        """The final evaluation of ``constants`` for every seed (trained if missing)."""
+        rows = []
+        for seed in range(setup.definition.seed, setup.definition.seed + seeds):
+            config = setup.config(constants, seed)
+            key = config_hash(config)
+            run = RunDirectory(root / key)
+            if train_missing and not run.is_finished():
+                log(f"retrain {label} seed {seed}: run {key}")
+                label_pair = (f"sweep:{setup.definition.name}", label)
+                run_cell(Cell(key, config, seed, (label_pair,), ()), root)
+            row: dict[str, Any] = {"seed": seed, "run": key, "tracked": None, "com_error": None}
+            data = run.final_eval()
+            if data is not None:
+                row["tracked"], row["clips"] = int(data["eval/tracked"]), int(data["eval/clips"])
+                row["com_error"] = float(data["eval/com_error"])
+                row["value"] = objective_value(row["tracked"], row["com_error"])
+            rows.append(row)
+        return rows
+
+    paper = setup.definition.paper_params()
+    best = final_rows(params, "best")
+    same = params == paper
+    base = best if same else final_rows(paper, "paper")
+    pairs = [
+        (b["tracked"], p["tracked"])
+        for b, p in zip(best, base, strict=True)
+        if b["tracked"] is not None and p["tracked"] is not None
+    ]
+    return {
+        "seeds": seeds,
+        "paired_seeds": len(pairs),
+        "best_is_paper": same,
+        "best": best,
+        "paper": base,
+        "best_tracked": mean_ci(b for b, _ in pairs),
+        "paper_tracked": mean_ci(p for _, p in pairs),
+        "improvement": mean_ci(b - p for b, p in pairs),
+    }
+
+
+def retrain_best(
+    study_name: str | None,
+    storage: str | None,
+    seeds: int,
+    runs_root: Path | None = None,
+    log: Log = main_log,
+) -> dict[str, Any] | None:
+    """:func:`compare_with_paper` for a stored sweep's best trial, training what is missing
+    (None: the sweep has no complete trial yet)."""
+    study, setup = load_sweep(study_name, storage)
+    if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+        return None
+    return compare_with_paper(setup, study.best_trial.params, seeds, runs_root, log=log)

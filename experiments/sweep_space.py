@@ -31,6 +31,7 @@ from optuna.samplers import BaseSampler, RandomSampler, TPESampler
 
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
 from quadmimic.envs.config import ConfigError, to_dict
+from quadmimic.experiments.spec import by_name
 
 TIE_BREAK = 0.5  # weight of the capped mean CoM error (m) subtracted from the tracked count
 
@@ -72,6 +73,12 @@ class SweepBudget:
     startup_trials: int = 5  # TPE's random trials and the median pruner's unpruned trials
     warmup_iterations: int = 0  # the median pruner never prunes at or before this iteration
 
+    @classmethod
+    def every(cls, interval: int, trials: int, iterations: int, startup: int, warmup: int):
+        """A budget that evaluates (and checkpoints) every ``interval`` iterations."""
+        overrides = (("eval.interval", interval), ("checkpoint_every", interval))
+        return cls(trials, iterations, overrides, startup, warmup)
+
 
 @dataclass(frozen=True)
 class SweepDefinition:
@@ -106,49 +113,28 @@ class SweepDefinition:
 
 
 REWARD = "task.reward."
-SWEEPS: dict[str, SweepDefinition] = {
-    d.name: d
-    for d in (
-        SweepDefinition(
-            "reward_weights",
-            "Reward weights w1..w3 and sensitivities k1..k3 of Eq. 1",
-            params=(
-                SearchParam("w1", REWARD + "com_weight", 0.1, 1.5, False, 0.7),
-                SearchParam("w2", REWARD + "orientation_weight", 0.05, 1.0, False, 0.5),
-                SearchParam("w3", REWARD + "feet_weight", 0.01, 0.5, False, 0.15),
-                SearchParam("k1", REWARD + "com_sensitivity", 1.0, 100.0, True, 12.5),
-                SearchParam("k2", REWARD + "orientation_sensitivity", 2.0, 200.0, True, 20.0),
-                SearchParam("k3", REWARD + "feet_sensitivity", 4.0, 400.0, True, 40.0),
-            ),
-            budgets=(
-                # smoke: seconds per trial (the F5 smoke preset's 4 iterations, eval every 2).
-                ("smoke", SweepBudget(trials=3, iterations=4, startup_trials=2)),
-                # nightly: 12 half-length nightly runs (150 of the preset's 300 iterations),
-                # evaluated every 30 so the pruner can stop a trial after 60.
-                (
-                    "nightly",
-                    SweepBudget(
-                        trials=12,
-                        iterations=150,
-                        overrides=(("eval.interval", 30), ("checkpoint_every", 30)),
-                        startup_trials=4,
-                        warmup_iterations=30,
-                    ),
-                ),
-                (
-                    "paper",
-                    SweepBudget(
-                        trials=60,
-                        iterations=2000,
-                        overrides=(("eval.interval", 200), ("checkpoint_every", 200)),
-                        startup_trials=10,
-                        warmup_iterations=400,
-                    ),
-                ),
-            ),
+SWEEPS: dict[str, SweepDefinition] = by_name(
+    SweepDefinition(
+        "reward_weights",
+        "Reward weights w1..w3 and sensitivities k1..k3 of Eq. 1",
+        params=(
+            SearchParam("w1", REWARD + "com_weight", 0.1, 1.5, False, 0.7),
+            SearchParam("w2", REWARD + "orientation_weight", 0.05, 1.0, False, 0.5),
+            SearchParam("w3", REWARD + "feet_weight", 0.01, 0.5, False, 0.15),
+            SearchParam("k1", REWARD + "com_sensitivity", 1.0, 100.0, True, 12.5),
+            SearchParam("k2", REWARD + "orientation_sensitivity", 2.0, 200.0, True, 20.0),
+            SearchParam("k3", REWARD + "feet_sensitivity", 4.0, 400.0, True, 40.0),
         ),
-    )
-}
+        budgets=(
+            # smoke: seconds per trial (the smoke preset's 4 iterations, eval every 2).
+            ("smoke", SweepBudget(trials=3, iterations=4, startup_trials=2)),
+            # nightly: 12 half-length nightly runs (150 of the preset's 300 iterations),
+            # evaluated every 30 so the pruner can stop a trial after 60.
+            ("nightly", SweepBudget.every(30, trials=12, iterations=150, startup=4, warmup=30)),
+            ("paper", SweepBudget.every(200, trials=60, iterations=2000, startup=10, warmup=400)),
+        ),
+    ),
+)
 
 
 def sweep_definition(name: str) -> SweepDefinition:
@@ -183,7 +169,7 @@ def make_pruner(spec: str, budget: SweepBudget, interval: int) -> optuna.pruners
     raise ConfigError(f"unknown pruner {spec!r} (known: {', '.join(PRUNERS)})")
 
 
-SAMPLERS = ("tpe", "random")
+OPTUNA_SAMPLERS = ("tpe", "random")
 
 
 class TrialSeededSampler(BaseSampler):
@@ -218,7 +204,7 @@ class TrialSeededSampler(BaseSampler):
         """Seeds come from trial numbers; nothing to reseed."""
 
 
-def make_sampler(spec: str, budget: SweepBudget, seed: int) -> BaseSampler:
+def make_optuna_sampler(spec: str, budget: SweepBudget, seed: int) -> BaseSampler:
     """``tpe`` (constant liar, so parallel workers spread out) or ``random``; seeded per trial."""
     if spec == "tpe":
         return TrialSeededSampler(
@@ -227,7 +213,7 @@ def make_sampler(spec: str, budget: SweepBudget, seed: int) -> BaseSampler:
         )
     if spec == "random":
         return TrialSeededSampler(lambda s: RandomSampler(seed=s), seed)
-    raise ConfigError(f"unknown sampler {spec!r} (known: {', '.join(SAMPLERS)})")
+    raise ConfigError(f"unknown sampler {spec!r} (known: {', '.join(OPTUNA_SAMPLERS)})")
 
 
 STUDY_PREFIX = "quadmimic/sweep/"
@@ -279,8 +265,8 @@ class SweepSetup:
     def make_pruner(self) -> optuna.pruners.BasePruner:
         return make_pruner(self.pruner, self.budget, self.base.eval.interval)
 
-    def make_sampler(self) -> BaseSampler:
-        return make_sampler(self.sampler, self.budget, self.definition.sampler_seed)
+    def make_optuna_sampler(self) -> BaseSampler:
+        return make_optuna_sampler(self.sampler, self.budget, self.definition.sampler_seed)
 
 
 def make_setup(
@@ -316,7 +302,7 @@ def make_setup(
         sampler or definition.sampler,
     )
     setup.make_pruner()  # a bad name fails here, before any study is touched
-    setup.make_sampler()
+    setup.make_optuna_sampler()
     return setup
 
 

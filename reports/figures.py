@@ -12,19 +12,21 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from quadmimic.envs.kinematics import forward_kinematics
-from quadmimic.envs.robot import load_robot
-from quadmimic.reports.results import CellResult, mean_ci
+from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.storage import atomic_target
+from quadmimic.experiments.stats import mean_ci
+from quadmimic.reports.results import CellResult
 
 COLORS = ["tab:green", "tab:red", "tab:purple", "tab:orange", "tab:brown", "tab:cyan"]
 FRICTION_COLORS = {0.3: "tab:red", 0.8: "tab:green", 1.5: "tab:blue"}
 
 
 def save_figure(fig, path: Path) -> Path:
-    """Lay out, write as PNG and close ``fig``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
+    """Lay out, write as PNG (atomically, as every file) and close ``fig``."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_target(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     return path
 

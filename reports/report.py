@@ -15,20 +15,20 @@ from pathlib import Path
 
 import pandas as pd
 
-from quadmimic.agents.clipsets import load_clips
 from quadmimic.agents.evaluate import summarize_by_type
-from quadmimic.agents.run_dir import RunError, write_atomic
-from quadmimic.assets import data_home
+from quadmimic.agents.run_dir import FINAL_TAG, RunError
+from quadmimic.assets.storage import data_home, write_atomic
+from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS, experiment_names
+from quadmimic.experiments.stats import mean_ci
 from quadmimic.reports import figures
 from quadmimic.reports.results import (
     CellResult,
     experiments_with_results,
-    format_ci,
     load_cells,
-    mean_ci,
     presets_with_results,
 )
+from quadmimic.reports.tables import format_ci, frame_table, markdown_table
 
 
 class Section:
@@ -85,7 +85,7 @@ def _final_train(c: CellResult) -> pd.DataFrame | None:
         df = c.evaluation(job)
         if df is not None:
             return df
-    return c.evals.get("final")
+    return c.evals.get(FINAL_TAG)
 
 
 def _rate_ci(cells: list[CellResult], column: str, frame=_final_train) -> tuple[float, float]:
@@ -125,14 +125,12 @@ def _type_table(section: Section) -> list[str]:
                 f"{100 * row['survived_rate']:.0f} % / {100 * row['tracked_rate']:.0f} % "
                 f"({row['com_error_mean']:.2f} m)"
             )
-        rows.append(f"| {motion_type} | {clips} | " + " | ".join(cells) + " |")
+        rows.append([motion_type, clips, *cells])
     return [
         "Training clips at the final checkpoint, per motion type: survived / tracked "
         "(mean CoM error).",
         "",
-        "| motion type | clips | " + " | ".join(labels) + " |",
-        "|---|---|" + "---|" * len(labels),
-        *rows,
+        *markdown_table(["motion type", "clips", *labels], rows),
         "",
     ]
 
@@ -160,8 +158,7 @@ def _training_figure(section: Section, figures_dir: Path) -> None:
     section.figure(path, "average episodic reward (top) and failed clips at each evaluation")
 
 
-def _obs_window(section: Section, figures_dir: Path) -> str:
-    _training_figure(section, figures_dir)
+def _jump_tracking(section: Section, figures_dir: Path) -> str:
     panels, errors = [], {}
     motions = None
     for fraction in (0.1, 1.0):
@@ -172,7 +169,7 @@ def _obs_window(section: Section, figures_dir: Path) -> str:
             rollout = c.rollout(job) if job else None
             if rollout is None:
                 continue
-            motions = motions or load_clips(job.clips)
+            motions = motions or MotionLibrary.from_clip_set(job.clips)
             curves.append((section.labels.get(variant, variant), rollout))
             df = c.evaluation(job)
             errors[(fraction, variant)] = (
@@ -202,8 +199,7 @@ def _obs_window(section: Section, figures_dir: Path) -> str:
     )
 
 
-def _action_prior(section: Section, figures_dir: Path) -> str:
-    _training_figure(section, figures_dir)
+def _success(section: Section, figures_dir: Path) -> str:
     return _success_sentence(section) + " at the training friction"
 
 
@@ -213,6 +209,7 @@ def _star_tags(cell: CellResult) -> list[tuple[str, dict]]:
     ``diverse`` evaluates the star at the training friction and ``friction_sweep`` at an
     explicit grid that includes it: the same rollout, so only the explicit one is kept.
     """
+
     def rank(item: tuple[str, dict]) -> tuple[int, bool]:  # latest checkpoint, then explicit μ
         tag, meta = item
         return int(meta.get("checkpoint", 0)), "-mutrain-" not in tag
@@ -227,7 +224,7 @@ def _star_tags(cell: CellResult) -> list[tuple[str, dict]]:
     return [by_friction[f] for f in sorted(by_friction)]
 
 
-def _friction_sweep(section: Section, figures_dir: Path) -> str:
+def _star_frictions(section: Section, figures_dir: Path) -> str:
     curves, sentences, motions = [], [], None
     rows = []
     for i, (variant, group) in enumerate(section.variants().items()):
@@ -247,9 +244,13 @@ def _friction_sweep(section: Section, figures_dir: Path) -> str:
             end = mean_ci([v[0] for v in values])
             err = mean_ci([v[1] for v in values])
             rows.append(
-                f"| {section.labels.get(variant, variant)} | {friction:g} | "
-                f"{format_ci(*end, '{:.1f}')} / {float(df['duration_s'].iloc[0]):.0f} s | "
-                f"{format_ci(*err, '{:.3f}')} | {df['survived'].mean():.0%} |"
+                [
+                    section.labels.get(variant, variant),
+                    f"{friction:g}",
+                    f"{format_ci(*end, '{:.1f}')} / {float(df['duration_s'].iloc[0]):.0f} s",
+                    format_ci(*err, "{:.3f}"),
+                    f"{df['survived'].mean():.0%}",
+                ]
             )
             sentences.append(
                 f"{variant} μ={friction:g}: ended {end[0]:.1f} s of "
@@ -257,40 +258,29 @@ def _friction_sweep(section: Section, figures_dir: Path) -> str:
             )
             rollout_job = next((j for j in c.cell.evals if j.evaluation == "star"), None)
             if rollout_job is not None:
-                motions = motions or load_clips(rollout_job.clips)
-            found = sorted((c.run.recordings / tag).glob("*.npz"))
-            if found:
-                import numpy as np
-
-                with np.load(found[0]) as data:
-                    rollout = {k.replace("__", "/"): data[k] for k in data.files}
-                rollout["clip"] = found[0].stem
+                motions = motions or MotionLibrary.from_clip_set(rollout_job.clips)
+            rollout = c.stored_rollout(tag)
+            if rollout is not None:
                 curves.append(
                     (section.labels.get(variant, variant).split(":")[0], friction, style, rollout)
                 )
                 section.lines.append(
-                    f"- recording ({variant}, μ={friction:g}): "
-                    f"{section.link(found[0].with_suffix('.rrd'))}"
+                    f"- recording ({variant}, μ={friction:g}): {section.link(rollout['recording'])}"
                 )
     section.lines.append("")
     if curves and motions is not None:
         path = figures.friction_tracking(curves, motions, figures_dir / "friction_sweep.png")
         section.figure(path, "star trace: CoM error over time and path per friction (solid: ours)")
     if rows:
-        section.lines += [
-            "| variant | friction | episode end (mean) | mean CoM error (m) | survived |",
-            "|---|---|---|---|---|",
-            *rows,
-            "",
-        ]
+        header = ["variant", "friction", "episode end (mean)", "mean CoM error (m)", "survived"]
+        section.lines += [*markdown_table(header, rows), ""]
     star_set = PRESETS[section.preset].clip_set("star")
     if not sentences:
         return "no star-trace evaluation stored yet"
     return f"on clip set `{star_set}`: " + "; ".join(sentences)
 
 
-def _ams(section: Section, figures_dir: Path) -> str:
-    _training_figure(section, figures_dir)
+def _sampling(section: Section, figures_dir: Path) -> str:
     parts = []
     for variant, group in section.variants().items():
         last_failed, last_reward = [], []
@@ -312,7 +302,7 @@ def _ams(section: Section, figures_dir: Path) -> str:
     return "; ".join(parts)
 
 
-def _diverse(section: Section, figures_dir: Path) -> str:
+def _generalisation(section: Section, figures_dir: Path) -> str:
     group = section.cells
     sentences = [_success_sentence(section)]
     val = _rate_ci(
@@ -354,40 +344,38 @@ def _diverse(section: Section, figures_dir: Path) -> str:
     return "; ".join(sentences)
 
 
-def _sim2sim(section: Section, figures_dir: Path) -> str:
+def _cross_backend(section: Section, figures_dir: Path) -> str:
     rows, parts = [], []
     for c in section.cells:
         for job in c.jobs("train"):
             df = c.evaluation(job)
             if df is None:
                 continue
+            survived = f"{df['survived'].mean():.0%}"
+            tracked = f"{df['tracked'].mean():.0%}"
             rows.append(
-                f"| {c.backend} | {job.backend} | {df['survived'].mean():.0%} | "
-                f"{df['tracked'].mean():.0%} | {df['com_error_mean'].mean():.3f} |"
+                [c.backend, job.backend, survived, tracked, f"{df['com_error_mean'].mean():.3f}"]
             )
-            parts.append(f"{c.backend}→{job.backend} survived {df['survived'].mean():.0%}")
-    section.lines += [
-        "| trained on | evaluated on | survived | tracked | mean CoM error (m) |",
-        "|---|---|---|---|---|",
-        *rows,
-        "",
-    ]
+            parts.append(f"{c.backend}→{job.backend} survived {survived}")
+    header = ["trained on", "evaluated on", "survived", "tracked", "mean CoM error (m)"]
+    section.lines += [*markdown_table(header, rows), ""]
     return "; ".join(parts) if parts else "no cross-backend evaluation stored yet"
 
 
-BUILDERS: dict[str, Callable[[Section, Path], str]] = {
-    "obs_window": _obs_window,
-    "action_prior": _action_prior,
-    "friction_sweep": _friction_sweep,
-    "ams": _ams,
-    "diverse": _diverse,
-    "sim2sim": _sim2sim,
+# The "here:" summary of each kind an experiment's ReportSpec may name.
+SUMMARIES: dict[str, Callable[[Section, Path], str]] = {
+    "success": _success,
+    "jump_tracking": _jump_tracking,
+    "star_frictions": _star_frictions,
+    "sampling": _sampling,
+    "generalisation": _generalisation,
+    "cross_backend": _cross_backend,
 }
 
 
 def _table_one(preset_name: str) -> list[str]:
     try:
-        from quadmimic.envs.motion.datasets import table_one
+        from quadmimic.assets.motions.datasets import table_one
     except ImportError:
         return []
     train_set = PRESETS[preset_name].clip_set("train")
@@ -395,12 +383,7 @@ def _table_one(preset_name: str) -> list[str]:
         table = table_one(train_set)
     except Exception as exc:  # a missing dataset must not stop the report
         return [f"(Table I unavailable: {exc})", ""]
-    columns = [str(c) for c in table.columns]
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    lines += [
-        "| " + " | ".join(str(v) for v in row) + " |" for row in table.itertuples(index=False)
-    ]
-    return [f"## Table I: the clip set `{train_set}`", "", *lines, ""]
+    return [f"## Table I: the clip set `{train_set}`", "", *frame_table(table), ""]
 
 
 def build_report(
@@ -427,14 +410,17 @@ def build_report(
             continue
         presets_used.append(presets[0])
         section = Section(name, presets[0], cells, out)
-        here = BUILDERS[name](section, figures_dir)
+        spec = section.experiment.report
+        if spec.training_curves:
+            _training_figure(section, figures_dir)
+        here = SUMMARIES[spec.summary](section, figures_dir)
         missing = {v.name for v in section.experiment.variants} - {
             c.variant for c in cells if c.finished
         }
         if missing:
             here += f" (variants without a finished run: {', '.join(sorted(missing))})"
-        with_types = name not in ("sim2sim", "friction_sweep")
-        body += section.header(here) + _type_table(section) * with_types + section.lines
+        types = _type_table(section) if spec.type_table else []
+        body += section.header(here) + types + section.lines
     head = [
         "# quadmimic report",
         "",

@@ -7,7 +7,7 @@ Entities (timelines ``time``, seconds of clip time, and ``frame``):
   link transforms follow the URDF tree (trunk -> hip -> thigh -> calf) and are animated per
   frame: the trunk by the clip's root pose, each link by its joint origin and the joint's
   rotation about its axis, so the viewer composes the same forward kinematics as
-  :mod:`quadmimic.envs.kinematics`. With ``meshes=False`` the legs are line strips instead.
+  :mod:`quadmimic.assets.robot.kinematics`. With ``meshes=False`` the legs are line strips instead.
 - ``world/feet`` (moving foot-sphere centres, green in contact) and ``world/traces/<leg>``,
   ``world/com`` and ``world/traces/com``: the whole paths as static line strips.
 - ``plots/contact/<leg>``: contact phases as 0/1 scalars (foot centre below
@@ -19,24 +19,52 @@ Everything animated is sent column-wise (``send_columns``), one call per entity.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import contextlib
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
 
-from quadmimic.assets import a1_urdf_path
-from quadmimic.envs.kinematics import forward_kinematics
-from quadmimic.envs.motion.clip import MotionClip
-from quadmimic.envs.motion.library import MotionLibrary
-from quadmimic.envs.motion.quality import QualityThresholds
-from quadmimic.envs.motion.retarget_ik import matrix_to_quat
-from quadmimic.envs.robot import JOINT_NAMES, LEGS, TRUNK_LINK, UrdfJoint, load_robot, parse_urdf
-from quadmimic.envs.rotations import quat_from_axis_angle, quat_multiply, rpy_to_matrix
+from quadmimic.assets.motions.clip import MotionClip
+from quadmimic.assets.motions.quality import QualityThresholds
+from quadmimic.assets.robot.a1 import JOINT_NAMES, LEGS, TRUNK_LINK
+from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.rotations import (
+    matrix_to_quat,
+    quat_from_axis_angle,
+    quat_multiply,
+    rpy_to_matrix,
+)
+from quadmimic.assets.robot.urdf import UrdfJoint, a1_urdf_path, parse_urdf
+from quadmimic.assets.storage import atomic_target
+from quadmimic.envs.motion_library import MotionLibrary
 
 LINK_COLOR = (230, 120, 40)
 CONTACT_COLOR = (40, 200, 90)
 SWING_COLOR = (70, 140, 230)
 COM_COLOR = (200, 40, 160)
+
+
+@contextlib.contextmanager
+def recording_file(path: Path, recording_id: str, info: str) -> Iterator:
+    """A Rerun recording stream saved to ``path``: world axes z-up and ``info`` logged first.
+
+    The file is written beside ``path`` and renamed into place when the block ends
+    (:func:`~quadmimic.assets.storage.atomic_target`), so a failed write leaves nothing.
+    """
+    import rerun as rr
+
+    with atomic_target(path) as tmp:
+        rec = rr.RecordingStream("quadmimic", recording_id=recording_id)
+        rec.save(str(tmp))
+        try:
+            rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+            rec.log("info", rr.TextDocument(info), static=True)
+            yield rec
+            rec.flush()
+        finally:
+            rec.disconnect()  # closes the file before it is renamed (or removed)
 
 
 def _entity_paths(joints: Iterable[UrdfJoint], root: str = "world/a1") -> dict[str, str]:
@@ -156,14 +184,13 @@ def write_motion_recording(
 ) -> Path:
     """Write a Rerun recording (``.rrd``) of a reference clip; returns the path.
 
-    ``clip`` is a :class:`MotionClip` or ``(library, clip index or name)``. The file is
-    written next to ``path`` and renamed into place, so a failed write leaves nothing behind.
+    ``clip`` is a :class:`MotionClip` or ``(library, clip index or name)``; a failed write
+    leaves nothing behind (:func:`recording_file`).
     """
     import rerun as rr
 
     clip = _resolve(clip)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     robot = load_robot()
     kin = forward_kinematics(robot, clip.root_pos, clip.root_quat, clip.joint_pos)
     margin = QualityThresholds().contact_margin
@@ -175,19 +202,11 @@ def write_motion_recording(
         rr.TimeColumn("frame", sequence=np.arange(frames)),
     ]
 
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec = rr.RecordingStream("quadmimic", recording_id=f"motion-{clip.name}")
-    rec.save(str(tmp))
-    try:
-        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        rec.log(
-            "info",
-            rr.TextDocument(
-                f"clip {clip.name} ({clip.motion_type}): {frames} frames at {clip.fps:g} Hz, "
-                f"{clip.duration:.2f} s; source {clip.source}"
-            ),
-            static=True,
-        )
+    info = (
+        f"clip {clip.name} ({clip.motion_type}): {frames} frames at {clip.fps:g} Hz, "
+        f"{clip.duration:.2f} s; source {clip.source}"
+    )
+    with recording_file(path, f"motion-{clip.name}", info) as rec:
         log_robot(rec, clip, index, meshes)
         if not meshes:
             _log_skeleton(rec, rr, kin, index)
@@ -229,11 +248,4 @@ def write_motion_recording(
                 indexes=index,
                 columns=rr.Scalars.columns(scalars=clip.joint_pos[:, j]),
             )
-        rec.flush()
-    except BaseException:
-        del rec
-        tmp.unlink(missing_ok=True)
-        raise
-    del rec  # closes the file sink
-    tmp.replace(path)
     return path

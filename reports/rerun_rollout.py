@@ -1,5 +1,10 @@
 """Rerun recordings of evaluation rollouts: the simulated robot beside its reference.
 
+Made from the rollouts evaluations store (``RUN/recordings/<tag>/<clip>.npz``, written by
+:func:`quadmimic.agents.eval_run.evaluate_run`): :func:`write_recordings` writes the ``.rrd``
+beside stored rollouts that have none; the commands that evaluate
+(``bench run``, ``bench worker``, ``bench eval``, ``bench train``) call it afterwards.
+
 Entities (timeline ``time``, seconds of clip time):
 - ``world/robot/a1``, ``world/reference/a1``: the A1 meshes from the URDF, animated (with
   ``meshes=False``, only the skeletons below);
@@ -15,17 +20,20 @@ Everything is sent column-wise (``send_columns``), one call per entity.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from quadmimic.agents.evaluate import Rollout
-from quadmimic.envs.kinematics import forward_kinematics
-from quadmimic.envs.motion.clip import MotionClip
-from quadmimic.envs.motion.library import MotionLibrary
-from quadmimic.reports.rerun_motion import log_robot
+from quadmimic.agents.run_dir import RunDirectory
+from quadmimic.assets.motions.clip import MotionClip
+from quadmimic.assets.robot.a1 import LEGS
+from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.envs.motion_library import MotionLibrary
+from quadmimic.reports.rerun_motion import log_robot, recording_file
+from quadmimic.reports.results import load_rollout
 
-FOOT_NAMES = ("FR", "FL", "RR", "RL")
 ROBOT_COLOR = (230, 120, 40)
 REFERENCE_COLOR = (70, 140, 230)
 CONTACT_COLOR = (40, 200, 90)
@@ -54,9 +62,7 @@ def _send_body(rec, rr, prefix: str, times, kin, contact: np.ndarray, color) -> 
         indexes=index,
         columns=rr.Points3D.columns(positions=kin.com).partition([1] * steps),
     )
-    rec.log(
-        f"world/{prefix}/com_trace", rr.LineStrips3D([kin.com], colors=[color]), static=True
-    )
+    rec.log(f"world/{prefix}/com_trace", rr.LineStrips3D([kin.com], colors=[color]), static=True)
     colors = np.where(contact.reshape(-1, 1), CONTACT_COLOR, color).astype(np.uint8)
     rec.send_columns(
         f"world/{prefix}/feet",
@@ -65,7 +71,7 @@ def _send_body(rec, rr, prefix: str, times, kin, contact: np.ndarray, color) -> 
             [4] * steps
         ),
     )
-    for foot, name in enumerate(FOOT_NAMES):
+    for foot, name in enumerate(LEGS):
         rec.send_columns(
             f"plots/contact/{prefix}/{name}",
             indexes=index,
@@ -80,17 +86,17 @@ def _as_clip(name: str, motion_type: str, times, base_pos, base_quat, joint_pos)
 
 def write_rollout_recording(
     path: Path | str,
-    rollout: Rollout,
+    data: dict[str, np.ndarray],
+    terminated: bool,
     motions: MotionLibrary,
     clip_id: int,
     meshes: bool = True,
 ) -> Path:
-    """Write ``rollout`` (of clip ``clip_id`` in ``motions``) to an ``.rrd`` file."""
+    """Write a rollout (``data``: the arrays of :meth:`~quadmimic.agents.evaluate.Rollout.
+    arrays`, of clip ``clip_id`` in ``motions``) to an ``.rrd`` file."""
     import rerun as rr
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    data = rollout.arrays()
     times = data["time"]
     if len(times) == 0:
         raise ValueError(f"rollout of clip {clip_id} has no steps to record")
@@ -100,36 +106,56 @@ def write_rollout_recording(
     ref_kin = forward_kinematics(robot, ref.base_pos, ref.base_quat, ref.joint_pos)
     ref_contact = ref.feet[..., 2] < robot.foot_radius + STANCE_MARGIN
 
-    tmp = path.with_name(f".{path.name}.tmp")
-    rec = rr.RecordingStream("quadmimic", recording_id=f"{motions.names[clip_id]}-{path.stem}")
-    rec.save(str(tmp))
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    rec.log(
-        "info",
-        rr.TextDocument(
-            f"clip {motions.names[clip_id]} ({motions.motion_types[clip_id]}); "
-            f"{'terminated early' if rollout.terminated else 'survived'} at {times[-1]:.2f} s"
-        ),
-        static=True,
-    )
-    if meshes:
-        name, motion_type = motions.names[clip_id], motions.motion_types[clip_id]
-        sim_clip = _as_clip(
-            name, motion_type, times, data["base_pos"], data["base_quat"], data["joint_pos"]
-        )
-        ref_clip = _as_clip(name, motion_type, times, ref.base_pos, ref.base_quat, ref.joint_pos)
-        index = [rr.TimeColumn("time", duration=times)]
-        log_robot(rec, sim_clip, index, root="world/robot/a1", color=ROBOT_COLOR)
-        log_robot(rec, ref_clip, index, root="world/reference/a1", color=REFERENCE_COLOR)
-    _send_body(rec, rr, "robot", times, sim_kin, data["foot_contact"].astype(bool), ROBOT_COLOR)
-    _send_body(rec, rr, "reference", times, ref_kin, ref_contact, REFERENCE_COLOR)
-    index = [rr.TimeColumn("time", duration=times)]
-    for key, values in data.items():
-        if key.startswith(("reward/", "error/")):
-            rec.send_columns(
-                f"plots/{key}", indexes=index, columns=rr.Scalars.columns(scalars=values)
+    name, motion_type = motions.names[clip_id], motions.motion_types[clip_id]
+    outcome = "terminated early" if terminated else "survived"
+    info = f"clip {name} ({motion_type}); {outcome} at {times[-1]:.2f} s"
+    with recording_file(path, f"{name}-{path.stem}", info) as rec:
+        if meshes:
+            sim_clip = _as_clip(
+                name, motion_type, times, data["base_pos"], data["base_quat"], data["joint_pos"]
             )
-    rec.flush()
-    del rec
-    tmp.replace(path)
+            ref_clip = _as_clip(
+                name, motion_type, times, ref.base_pos, ref.base_quat, ref.joint_pos
+            )
+            index = [rr.TimeColumn("time", duration=times)]
+            log_robot(rec, sim_clip, index, root="world/robot/a1", color=ROBOT_COLOR)
+            log_robot(rec, ref_clip, index, root="world/reference/a1", color=REFERENCE_COLOR)
+        contact = data["foot_contact"].astype(bool)
+        _send_body(rec, rr, "robot", times, sim_kin, contact, ROBOT_COLOR)
+        _send_body(rec, rr, "reference", times, ref_kin, ref_contact, REFERENCE_COLOR)
+        index = [rr.TimeColumn("time", duration=times)]
+        for key, values in data.items():
+            if key.startswith(("reward/", "error/")):
+                rec.send_columns(
+                    f"plots/{key}", indexes=index, columns=rr.Scalars.columns(scalars=values)
+                )
     return path
+
+
+def write_recordings(
+    run: RunDirectory, rollouts: list[Path] | None = None, meshes: bool = True
+) -> list[Path]:
+    """The Rerun recording of each stored rollout of ``run`` (default: every one that has no
+    ``.rrd`` yet); returns the recordings written.
+
+    A rollout's evaluation summary names its clip set, its per-clip table whether the
+    episode survived: everything the recording shows besides the arrays.
+    """
+    if rollouts is None:
+        found = sorted(run.recordings.glob("*/*.npz"))
+        rollouts = [p for p in found if not p.with_suffix(".rrd").exists()]
+    libraries: dict[str, MotionLibrary] = {}
+    written = []
+    for rollout in rollouts:
+        tag = rollout.parent.name
+        clips = json.loads(run.eval_path(tag).read_text())["clips"]
+        if clips not in libraries:
+            libraries[clips] = MotionLibrary.from_clip_set(clips)
+        motions = libraries[clips]
+        per_clip = pd.read_csv(run.eval_dir / f"{tag}.csv")
+        survived = bool(per_clip.loc[per_clip["clip"] == rollout.stem, "survived"].iloc[0])
+        data = {k: v for k, v in load_rollout(rollout).items() if isinstance(v, np.ndarray)}
+        path = rollout.with_suffix(".rrd")
+        clip_id = motions.index(rollout.stem)
+        written.append(write_rollout_recording(path, data, not survived, motions, clip_id, meshes))
+    return written

@@ -7,7 +7,6 @@ exactly the runs ``bench run`` wrote: ``runs/<config hash>/``.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,32 +14,11 @@ import numpy as np
 import pandas as pd
 
 from quadmimic.agents.run_dir import RunDirectory
-from quadmimic.assets import runs_dir
+from quadmimic.assets.storage import runs_dir
 from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS
 from quadmimic.experiments.cells import Cell, EvalJob, checkpoint_for, expand
 
-MAX_SEEDS = 10
-# Two-sided 95 % Student t quantiles by degrees of freedom (no scipy dependency for 30 numbers).
-T95 = [12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179,
-       2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
-       2.060, 2.056, 2.052, 2.048, 2.045, 2.042]  # fmt: skip
-
-
-def mean_ci(values) -> tuple[float, float]:
-    """Mean and the half-width of its 95 % t-interval (nan half-width for one value)."""
-    x = np.asarray([v for v in values if v is not None and not math.isnan(v)], dtype=float)
-    if len(x) == 0:
-        return math.nan, math.nan
-    if len(x) == 1:
-        return float(x[0]), math.nan
-    t = T95[min(len(x) - 2, len(T95) - 1)]
-    return float(x.mean()), float(t * x.std(ddof=1) / math.sqrt(len(x)))
-
-
-def format_ci(mean: float, half: float, fmt: str = "{:.2f}") -> str:
-    if math.isnan(mean):
-        return "–"
-    return fmt.format(mean) + ("" if math.isnan(half) else f" ± {fmt.format(half)}")
+MAX_SEEDS = 10  # seeds probed for stored runs of a cell
 
 
 @dataclass
@@ -70,19 +48,25 @@ class CellResult:
         tag = self.job_tag(job)
         return self.evals.get(tag) if tag else None
 
-    def rollout(self, job: EvalJob) -> dict[str, np.ndarray] | None:
+    def rollout(self, job: EvalJob) -> dict | None:
         """The recorded rollout of the job's first recorded clip (arrays), if any."""
         tag = self.job_tag(job)
-        if tag is None:
-            return None
+        return None if tag is None else self.stored_rollout(tag)
+
+    def stored_rollout(self, tag: str) -> dict | None:
+        """The first rollout stored for evaluation ``tag`` (:func:`load_rollout`), if any."""
         found = sorted((self.run.recordings / tag).glob("*.npz"))
-        if not found:
-            return None
-        with np.load(found[0]) as data:
-            out = {k.replace("__", "/"): data[k] for k in data.files}
-        out["clip"] = found[0].stem
-        out["recording"] = found[0].with_suffix(".rrd")
-        return out
+        return load_rollout(found[0]) if found else None
+
+
+def load_rollout(path: Path) -> dict:
+    """A stored rollout: its arrays (``time``, ``base_pos``, ``reward/com``, ...), the clip's
+    name (``clip``) and where its Rerun recording goes (``recording``)."""
+    with np.load(path) as data:
+        out = {k.replace("__", "/"): data[k] for k in data.files}
+    out["clip"] = path.stem
+    out["recording"] = path.with_suffix(".rrd")
+    return out
 
 
 def load_cells(experiment: str, preset_name: str, root: Path | None = None) -> list[CellResult]:
@@ -105,7 +89,7 @@ def load_cells(experiment: str, preset_name: str, root: Path | None = None) -> l
                 cell,
                 run,
                 metrics,
-                run.status().get("state") == "finished",
+                run.is_finished(),
             )
             for path in sorted(run.eval_dir.glob("*.json")):
                 tag = path.stem
@@ -138,11 +122,11 @@ def _complete(experiment: str, preset_name: str, root: Path | None) -> bool:
     root = Path(root or runs_dir())
     for cell in expand(experiment, preset_name, seeds=1):
         run = RunDirectory(root / cell.key)
-        if run.status().get("state") != "finished":
+        if not run.is_finished():
             return False
         for job in cell.evals:
             iteration = checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations)
-            if not (run.eval_dir / f"{job.tag(iteration)}.json").exists():
+            if not run.eval_path(job.tag(iteration)).exists():
                 return False
     return True
 

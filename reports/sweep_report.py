@@ -3,17 +3,16 @@
 Sections: the best trial beside the paper's constants, parameter importances (optuna's
 PED-ANOVA), the optimisation history and the evaluations each trial reported (pruned ones
 stop early), and the best constants re-trained with several seeds beside the paper's, so the
-improvement has a 95 % t-interval. The re-trained runs are content-addressed like every run:
-``seeds`` > 0 trains the missing ones; with 0 the report uses whichever are stored.
+improvement has a 95 % t-interval. The report only reads: the re-trained runs are trained by
+:func:`quadmimic.experiments.sweep.retrain_best` (``bench sweep report --seeds-for-best K``
+calls it first); content-addressed like every run, they are found by their config.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import warnings
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -25,93 +24,15 @@ import optuna
 from matplotlib.ticker import MaxNLocator
 from optuna.trial import FrozenTrial, TrialState
 
-from quadmimic.agents.config import config_hash
-from quadmimic.agents.run_dir import RunDirectory, RunError, write_atomic
-from quadmimic.assets import data_home, runs_dir
-from quadmimic.experiments.registry import default_storage_url, open_storage
-from quadmimic.experiments.sweep_space import (
-    STUDY_PREFIX,
-    TIE_BREAK,
-    SweepSetup,
-    objective_value,
-    setup_from_attrs,
-)
-from quadmimic.experiments.worker import main_log
+from quadmimic.assets.storage import data_home, write_atomic
+from quadmimic.experiments.queue import SKIPPED, default_storage_url, state_counts
+from quadmimic.experiments.stats import mean_ci
+from quadmimic.experiments.sweep import compare_with_paper, load_sweep
+from quadmimic.experiments.sweep_space import TIE_BREAK, SweepSetup
 from quadmimic.reports.figures import save_figure
-from quadmimic.reports.results import format_ci, mean_ci
+from quadmimic.reports.tables import format_ci, markdown_table
 
-MAX_STORED_SEEDS = 10  # seeds probed for stored re-trained runs when none are trained here
-
-
-# -- re-training the best constants with several seeds -----------------------------------------
-def retrain(
-    setup: SweepSetup,
-    params: dict[str, float],
-    seeds: int,
-    runs_root: Path | None = None,
-    train_missing: bool = True,
-    label: str = "best",
-    log=main_log,
-) -> list[dict]:
-    """Final evaluations of ``params`` with seeds ``definition.seed + 0..seeds-1``.
-
-    The first seed is the sweep's own run of ``params`` (reused, not retrained). Without
-    ``train_missing``, a seed with no finished run gives a row with ``tracked`` None.
-    """
-    from quadmimic.experiments.cells import Cell, run_cell
-
-    root = Path(runs_root or runs_dir())
-    rows = []
-    for seed in range(setup.definition.seed, setup.definition.seed + seeds):
-        config = setup.config(params, seed)
-        key = config_hash(config)
-        run = RunDirectory(root / key)
-        if train_missing and run.status().get("state") != "finished":
-            log(f"retrain {label} seed {seed}: run {key}")
-            label_pair = (f"sweep:{setup.definition.name}", label)
-            run_cell(Cell(key, config, seed, (label_pair,), ()), root)
-        row: dict[str, Any] = {"seed": seed, "run": key, "tracked": None, "com_error": None}
-        final = run.eval_dir / "final.json"
-        if final.exists():
-            data = json.loads(final.read_text())
-            row["tracked"], row["clips"] = int(data["eval/tracked"]), int(data["eval/clips"])
-            row["com_error"] = float(data["eval/com_error"])
-            row["value"] = objective_value(row["tracked"], row["com_error"])
-        rows.append(row)
-    return rows
-
-
-def compare_with_paper(
-    setup: SweepSetup,
-    params: dict[str, float],
-    seeds: int,
-    runs_root: Path | None = None,
-    train_missing: bool = True,
-    log=main_log,
-) -> dict[str, Any]:
-    """``params`` vs the paper's constants on the same seeds: tracked clips, mean ± 95 % CI.
-
-    The improvement's interval is over the per-seed differences (paired by seed).
-    """
-    paper = setup.definition.paper_params()
-    best = retrain(setup, params, seeds, runs_root, train_missing, "best", log)
-    same = params == paper
-    base = best if same else retrain(setup, paper, seeds, runs_root, train_missing, "paper", log)
-    pairs = [
-        (b["tracked"], p["tracked"])
-        for b, p in zip(best, base, strict=True)
-        if b["tracked"] is not None and p["tracked"] is not None
-    ]
-    return {
-        "seeds": seeds,
-        "paired_seeds": len(pairs),
-        "best_is_paper": same,
-        "best": best,
-        "paper": base,
-        "best_tracked": mean_ci(b for b, _ in pairs),
-        "paper_tracked": mean_ci(p for _, p in pairs),
-        "improvement": mean_ci(b - p for b, p in pairs),
-    }
+MAX_STORED_SEEDS = 10  # seeds probed for stored re-trained runs when none are asked for
 
 
 # -- figures -----------------------------------------------------------------------------------
@@ -212,19 +133,6 @@ def seeds_figure(comparison: dict[str, Any], path: Path) -> Path:
 
 
 # -- the report --------------------------------------------------------------------------------
-def latest_sweep(storage) -> str:
-    """The most recently started sweep study in ``storage``."""
-    summaries = [
-        s
-        for s in optuna.get_all_study_summaries(storage, include_best_trial=False)
-        if s.study_name.startswith(STUDY_PREFIX)
-    ]
-    if not summaries:
-        raise RunError("no sweep in this storage yet: run `bench sweep reward_weights` first")
-    started = [s for s in summaries if s.datetime_start is not None] or summaries
-    return max(started, key=lambda s: (s.datetime_start or datetime.min, s._study_id)).study_name
-
-
 def _importances(study: optuna.Study, complete: int) -> tuple[dict[str, float], str]:
     if complete < 2:
         return {}, f"too few complete trials ({complete}) for parameter importances"
@@ -257,16 +165,11 @@ def build_sweep_report(
 ) -> Path:
     """Write ``OUT/sweep.md`` and its PNGs for ``study_name`` (default: the latest sweep).
 
-    ``seeds`` > 0 first trains the best and the paper's constants with that many seeds (runs
-    already stored are reused); with 0 the re-trained section uses the stored runs only.
+    The re-trained section compares the stored runs of ``seeds`` seeds (0: as many as are
+    stored, up to ``MAX_STORED_SEEDS``); nothing is trained here.
     """
-    rdb = open_storage(storage)
-    name = study_name or latest_sweep(rdb)
-    try:
-        study = optuna.load_study(study_name=name, storage=rdb)
-    except KeyError as exc:
-        raise RunError(f"no study {name!r} in {storage or default_storage_url()}") from exc
-    setup = setup_from_attrs(study.user_attrs)
+    study, setup = load_sweep(study_name, storage)
+    name = study.study_name
     out = Path(out_dir or data_home() / "reports")
     figures = out / "sweep_figures"
     trials = study.get_trials(deepcopy=False)
@@ -274,10 +177,7 @@ def build_sweep_report(
     paper = setup.definition.paper_params()
     paper_trial = next((t for t in complete if t.params == paper), None)
     best = study.best_trial if complete else None
-    counts: dict[str, int] = {}
-    for t in trials:
-        state = "skipped" if "skipped" in t.user_attrs else t.state.name.lower()
-        counts[state] = counts.get(state, 0) + 1
+    counts = {state: n for state, n in state_counts(trials).items() if n}
     seconds = sum(float(t.user_attrs.get("seconds") or 0) for t in trials)
     starts = [t.datetime_start for t in trials if t.datetime_start]
     ends = [t.datetime_complete for t in trials if t.datetime_complete]
@@ -305,8 +205,9 @@ def build_sweep_report(
     importances, note = _importances(study, len(complete))
     if importances:
         path = importance_figure(importances, figures / "importances.png")
-        lines += ["| param | importance |", "|---|---|"]
-        lines += [f"| {k} | {v:.3f} |" for k, v in importances.items()]
+        lines += markdown_table(
+            ["param", "importance"], [(k, f"{v:.3f}") for k, v in importances.items()]
+        )
         lines += ["", _image(path, out, "parameter importances")]
     if note:
         lines += ["", f"*{note}*"]
@@ -374,22 +275,19 @@ def _seeds_section(
     if best is None:
         return ["no complete trial to re-train"]
     probe = seeds or MAX_STORED_SEEDS
-    comparison = compare_with_paper(setup, best.params, probe, runs_root, train_missing=seeds > 0)
+    comparison = compare_with_paper(setup, best.params, probe, runs_root, train_missing=False)
     if comparison["paired_seeds"] < 2:
         return [
             f"{comparison['paired_seeds']} seed(s) of both stored: for a confidence interval run "
             f"`bench sweep report --study {study.study_name} --seeds-for-best 3`"
         ]
-    lines = [
-        "| seed | paper: tracked | best: tracked | paper run | best run |",
-        "|---|---|---|---|---|",
+    rows = [
+        (b["seed"], p["tracked"], b["tracked"], f"`{p['run']}`", f"`{b['run']}`")
+        for p, b in zip(comparison["paper"], comparison["best"], strict=True)
+        if p["tracked"] is not None and b["tracked"] is not None
     ]
-    for p, b in zip(comparison["paper"], comparison["best"], strict=True):
-        if p["tracked"] is None or b["tracked"] is None:
-            continue
-        lines.append(
-            f"| {b['seed']} | {p['tracked']} | {b['tracked']} | `{p['run']}` | `{b['run']}` |"
-        )
+    header = ["seed", "paper: tracked", "best: tracked", "paper run", "best run"]
+    lines = markdown_table(header, rows)
     n = comparison["paired_seeds"]
     lines += [
         "",
@@ -406,22 +304,26 @@ def _seeds_section(
 
 def _trials_table(setup: SweepSetup, trials: list[FrozenTrial]) -> list[str]:
     names = [p.name for p in setup.definition.params]
-    lines = [
-        f"| # | state | {' | '.join(names)} | tracked | CoM err | value | stopped at | s | run |",
-        "|" + "---|" * (len(names) + 8),
-    ]
+    rows = []
     for t in trials:
         state = t.state.name.lower()
-        if "skipped" in t.user_attrs:
-            state = f"skipped ({t.user_attrs['skipped']})"
+        if SKIPPED in t.user_attrs:
+            state = f"skipped ({t.user_attrs[SKIPPED]})"
         value = t.value if t.state == TrialState.COMPLETE else None
         if value is None and t.intermediate_values:
             value = _last(t)  # a pruned trial's last reported value
-        stopped = t.user_attrs.get("pruned_at", "")
-        params = " | ".join(_fmt(t.params.get(n), 4) for n in names)
-        lines.append(
-            f"| {t.number} | {state} | {params} | {_fmt(t.user_attrs.get('tracked'))} | "
-            f"{_fmt(t.user_attrs.get('com_error'))} | {_fmt(value)} | {stopped} | "
-            f"{_seconds(t.user_attrs.get('seconds'))} | `{t.user_attrs.get('run', '')}` |"
+        rows.append(
+            [
+                t.number,
+                state,
+                *(_fmt(t.params.get(n), 4) for n in names),
+                _fmt(t.user_attrs.get("tracked")),
+                _fmt(t.user_attrs.get("com_error")),
+                _fmt(value),
+                t.user_attrs.get("pruned_at", ""),
+                _seconds(t.user_attrs.get("seconds")),
+                f"`{t.user_attrs.get('run', '')}`",
+            ]
         )
-    return lines
+    header = ["#", "state", *names, "tracked", "CoM err", "value", "stopped at", "s", "run"]
+    return markdown_table(header, rows)

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadmimic.assets.motions.builtin import stand_clip, trot_clip
 from quadmimic.envs.backends import available_backends
-from quadmimic.envs.motion.builtin import stand_clip, trot_clip
-from quadmimic.envs.motion.library import MotionLibrary
+from quadmimic.envs.motion_library import MotionLibrary
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 BACKENDS = [name for name, ok in available_backends().items() if ok]

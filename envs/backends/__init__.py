@@ -5,7 +5,8 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
-from quadmimic.envs.backends.base import BackendParams, PhysicsBackend, SimState, StepContacts
+from quadmimic.envs.backends.base import BackendParams, PhysicsBackend, StepContacts
+from quadmimic.envs.state import SimState
 
 # name -> (module, class, engine module whose presence makes the backend available)
 BACKENDS = {

@@ -12,24 +12,7 @@ from typing import Protocol
 
 import numpy as np
 
-
-@dataclass
-class SimState:
-    """Generalized state of N robots; the schema the reference clips also use.
-
-    Quaternions are wxyz; both velocities of the base are world-frame (the base angular
-    velocity in the body frame, what a gyro reads, is ``R.T @ base_ang_vel``).
-    """
-
-    base_pos: np.ndarray  # (N, 3)
-    base_quat: np.ndarray  # (N, 4)
-    joint_pos: np.ndarray  # (N, 12)
-    base_lin_vel: np.ndarray  # (N, 3)
-    base_ang_vel: np.ndarray  # (N, 3)
-    joint_vel: np.ndarray  # (N, 12)
-
-    def take(self, env_ids: np.ndarray) -> SimState:
-        return SimState(*(getattr(self, f)[env_ids] for f in self.__dataclass_fields__))
+from quadmimic.envs.state import SimState
 
 
 @dataclass

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from quadmimic.envs.backends.base import BackendParams, SimState, StepContacts
+from quadmimic.assets.robot.rotations import quat_to_matrix
+from quadmimic.envs.backends.base import BackendParams, StepContacts
 from quadmimic.envs.backends.mujoco_model import (
     SENSOR_FLOOR_ALL,
     SENSOR_FOOT,
@@ -17,7 +18,7 @@ from quadmimic.envs.backends.mujoco_model import (
     build_model,
     sensor_slices,
 )
-from quadmimic.envs.rotations import quat_to_matrix
+from quadmimic.envs.state import SimState
 
 _QPOS = slice(1, 20)  # mjSTATE_FULLPHYSICS = [time, qpos(19), qvel(18)]
 _QVEL = slice(20, 38)

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmimic.envs.robot import FOOT_LINKS, JOINT_NAMES, TRUNK_LINK, load_robot
+from quadmimic.assets.robot.a1 import FOOT_LINKS, JOINT_NAMES, TRUNK_LINK
+from quadmimic.assets.robot.model import load_robot
 
 FLOOR = "floor"
 FOOT_GEOMS = tuple(name.replace("_toe", "_foot") for name in FOOT_LINKS)

@@ -1,52 +1,32 @@
 """PyBullet backend: the same A1, gains, limits, step and contact rule as the MuJoCo backend.
 
-What maps how (MuJoCo backend -> here):
+The world (client, ground, robots and every engine setting that makes them MuJoCo's A1) is
+built by :mod:`quadmimic.envs.backends.pybullet_model`; this module steps it. What maps how:
 
-- the one ``a1.urdf``, loaded with its own inertias (``URDF_USE_INERTIA_FROM_FILE``; PyBullet
-  would otherwise recompute them from the collision boxes) and no linear/angular link damping
-  (PyBullet's default is 0.04; MuJoCo has none). URDF joint limits stay hardware stops, as in
-  MuJoCo. PyBullet's clamp of joint speeds at 100 rad/s is lifted: MuJoCo has none, and the
-  divergence rule (|joint velocity| > ``max_joint_speed``) needs to see a runaway;
 - position actuators: the PD torque ``kp (q* - q) - kd q̇``, clipped to the URDF effort
   limits, is computed from the state at the start of every substep and applied with
-  ``TORQUE_CONTROL`` (PyBullet's default velocity motors are switched off first), which is
-  what MuJoCo's ``biasprm = [0, -kp, -kd]`` actuator with a force range does;
-- ground friction: PyBullet multiplies the two bodies' lateral frictions, MuJoCo takes the
-  floor's (it has contact priority). Every robot link gets friction 1 and the ground
-  ``friction``, so each robot-ground contact has exactly ``friction``; a self-contact gets
-  1 x 1 = 1 = MuJoCo's max(1, 1). No rolling or spinning friction (MuJoCo's condim 3);
-- contacts: self-collision is on, minus the pairs MuJoCo never collides: links of the same
-  MuJoCo body (fixed-joint links such as ``FR_toe`` or ``FR_upper_shoulder`` are merged into
-  their moving parent there) and parent-child bodies. A contact is a manifold point at
-  distance <= 0, as MuJoCo's (margin 0) contacts are; PyBullet also keeps points a little
-  apart, which are not contacts. The feet are the ``*_toe`` links: the r = 0.02 sphere at
-  (0, 0, -0.2) on the calf, the geom MuJoCo names ``*_foot``. bad_contact = any other contact
-  at any substep; foot_contact = foot-ground contact at the last substep;
-- ``contact_timeconst`` is not used. PyBullet's contact is a hard LCP constraint (feet sink
-  at most 0.5 mm replaying the trot; MuJoCo's soft contact, 1.3 mm); its compliant option,
-  per-link contact stiffness and damping, needs an absolute stiffness where MuJoCo's time
-  constant scales with the effective mass, and with the stiffness MuJoCo's feet show under
-  load (1.4e5 N/m, critically damped) and 3x either side it moved the parity gaps of
-  tests/envs/backends/test_parity.py by under 1 mm. So PyBullet's default is kept;
-- base frame: PyBullet places a body at its base's *inertial* frame, whose origin is the
-  trunk's URDF centre of mass and whose axes are the inertia's principal axes. ``SimState``
-  holds the trunk *link* frame, as MuJoCo does; positions, orientations and the linear
-  velocity (of the link origin, not of the centre of mass) are converted both ways. PyBullet
-  returns either sign of a quaternion; states come back with w >= 0 (the same rotation);
+  ``TORQUE_CONTROL``, which is what MuJoCo's ``biasprm = [0, -kp, -kd]`` actuator with a
+  force range does;
+- contacts: a contact is a manifold point at distance <= 0, as MuJoCo's (margin 0) contacts
+  are; PyBullet also keeps points a little apart, which are not contacts. bad_contact = any
+  contact other than foot-ground at any substep; foot_contact = foot-ground contact at the
+  last substep;
+- base frame: ``SimState`` holds the trunk *link* frame, as MuJoCo does; positions,
+  orientations and the linear velocity (of the link origin, not of the centre of mass) are
+  converted both ways from PyBullet's inertial frame. PyBullet returns either sign of a
+  quaternion; states come back with w >= 0 (the same rotation);
 - divergence: MuJoCo's rule (non-finite, or a generalized velocity beyond
   ``max_joint_speed``) on the final state, plus a joint-speed check at every substep so a
   runaway is never integrated further. The env is left parked (standing still, nominal pose)
   until the task resets it. Non-finite values never reach PyBullet (it drops a body with a NaN
   bounding box from collision for good); a robot that ran away inside PyBullet is rebuilt.
 
-Engine layout: one DIRECT physics client holds many robots, each in its own slot (a grid
-50 m apart, robots of neighbouring slots in different collision groups so they can never
-touch). One ``stepSimulation`` and one ``getContactPoints`` then serve all robots of the
-client; per-robot calls remain for the PD loop (one ``getJointStates`` and one
-``setJointMotorControlArray`` per robot and substep). The slot of env ``i`` is ``i``
-whichever process simulates it, so results do not depend on how envs are split across
-worker processes (:mod:`quadmimic.envs.backends.pybullet_workers`): PyBullet holds the GIL,
-so more than one core needs more than one process.
+One ``stepSimulation`` and one ``getContactPoints`` serve all robots of a client; per-robot
+calls remain for the PD loop (one ``getJointStates`` and one ``setJointMotorControlArray``
+per robot and substep). The slot of env ``i`` is ``i`` whichever process simulates it, so
+results do not depend on how envs are split across worker processes
+(:mod:`quadmimic.envs.backends.pybullet_workers`): PyBullet holds the GIL, so more than one
+core needs more than one process.
 """
 
 from __future__ import annotations
@@ -56,75 +36,21 @@ import weakref
 
 import numpy as np
 
-from quadmimic.envs.backends.base import BackendParams, SimState, StepContacts
-from quadmimic.envs.robot import FOOT_LINKS, JOINT_NAMES, NOMINAL_POSE, load_robot
-from quadmimic.envs.rotations import cross, quat_multiply, quat_to_matrix
+from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.rotations import cross, quat_to_matrix
+from quadmimic.envs.backends.base import BackendParams, StepContacts
+from quadmimic.envs.backends.pybullet_model import (
+    RobotLayout,
+    configure_world,
+    load_robot_body,
+    parked_state,
+    slot_group,
+    slot_origin,
+)
+from quadmimic.envs.state import STATE_SIZE, STATE_SLICES, SimState, pack_state, unpack_state
 
-GRAVITY = 9.81  # MuJoCo's default, which the MuJoCo model keeps
-SLOT_SPACING = 50.0  # m between the robots of one client: more than any episode travels
-SLOTS_PER_ROW = 64
-# Robots in one collision group are at least _COLOURS slots (200 m) apart in x or y.
-_COLOURS = 4
-_STATIC_GROUP = 2  # Bullet's StaticFilter: the group PyBullet gives mass-0 bodies
-_ROBOT_GROUP_SHIFT = 2  # robot groups use bits 2 .. 17
 # Beyond this a position is not a simulation any more (slots span at most a few km).
 _MAX_COORDINATE = 1e5
-_MAX_JOINT_VELOCITY = 1e30  # "no clamp" for PyBullet's per-body joint speed limit
-
-# Layout of one env's row in the packed state (N, STATE_SIZE), field order of SimState.
-STATE_FIELDS = (
-    ("base_pos", 3),
-    ("base_quat", 4),
-    ("joint_pos", 12),
-    ("base_lin_vel", 3),
-    ("base_ang_vel", 3),
-    ("joint_vel", 12),
-)
-STATE_SLICES: dict[str, slice] = {}
-_start = 0
-for _name, _size in STATE_FIELDS:
-    STATE_SLICES[_name] = slice(_start, _start + _size)
-    _start += _size
-STATE_SIZE = _start
-del _start, _name, _size
-
-
-def pack_state(state: SimState) -> np.ndarray:
-    """(N, STATE_SIZE) float64 rows of a SimState, fields in STATE_FIELDS order."""
-    return np.concatenate(
-        [np.asarray(getattr(state, name), dtype=np.float64) for name, _ in STATE_FIELDS], axis=1
-    )
-
-
-def unpack_state(rows: np.ndarray) -> SimState:
-    """A SimState with copies of the fields of (N, STATE_SIZE) rows."""
-    return SimState(*(rows[:, STATE_SLICES[name]].copy() for name, _ in STATE_FIELDS))
-
-
-def slot_origin(slot: np.ndarray) -> np.ndarray:
-    """World position (N, 3) of the origin of each slot: a grid, SLOTS_PER_ROW wide."""
-    slot = np.asarray(slot)
-    out = np.zeros((*slot.shape, 3))
-    out[..., 0] = (slot % SLOTS_PER_ROW) * SLOT_SPACING
-    out[..., 1] = (slot // SLOTS_PER_ROW) * SLOT_SPACING
-    return out
-
-
-def _slot_group(slot: int) -> int:
-    colour = (slot % SLOTS_PER_ROW) % _COLOURS + _COLOURS * ((slot // SLOTS_PER_ROW) % _COLOURS)
-    return 1 << (_ROBOT_GROUP_SHIFT + colour)
-
-
-def parked_state(num: int) -> np.ndarray:
-    """Packed rows (num, STATE_SIZE): the nominal pose standing still, the state left behind
-    in an env whose simulation diverged (the env resets it before its next step)."""
-    from quadmimic.envs.motion.builtin import standing_height
-
-    rows = np.zeros((num, STATE_SIZE))
-    rows[:, STATE_SLICES["base_pos"].start + 2] = standing_height()
-    rows[:, STATE_SLICES["base_quat"].start] = 1.0
-    rows[:, STATE_SLICES["joint_pos"]] = NOMINAL_POSE
-    return rows
 
 
 def _apply(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
@@ -155,32 +81,13 @@ class PybulletWorld:
         self._urdf = str(robot.urdf_path)
         self._effort = robot.effort_limit.copy()
         self._parked = parked_state(1)[0]
-        self.joint_ids: list[int] = []  # PyBullet joint index of each of JOINT_NAMES
+        self.layout: RobotLayout | None = None  # read from the first robot loaded
         self.client = pybullet.connect(pybullet.DIRECT)
         cid = self.client
         # Disconnect when garbage collected without close(): PyBullet has a fixed number of
         # client slots, and a test session makes many envs.
         self._finalizer = weakref.finalize(self, pybullet.disconnect, physicsClientId=cid)
-        pybullet.setGravity(0.0, 0.0, -GRAVITY, physicsClientId=cid)
-        pybullet.setTimeStep(params.timestep, physicsClientId=cid)
-        # One stepSimulation is one substep. Solver settings stay PyBullet's: each robot is
-        # its own simulation island and is solved on its own, so an env's result does not
-        # depend on its neighbours (tests/envs/backends/test_pybullet_backend.py checks this
-        # bit for bit, and that it does not depend on the split across processes).
-        pybullet.setPhysicsEngineParameter(
-            numSubSteps=0, deterministicOverlappingPairs=1, physicsClientId=cid
-        )
-        plane_shape = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=cid)
-        self.plane = pybullet.createMultiBody(0.0, plane_shape, physicsClientId=cid)
-        pybullet.changeDynamics(
-            self.plane,
-            -1,
-            lateralFriction=params.friction,
-            rollingFriction=0.0,
-            spinningFriction=0.0,
-            restitution=0.0,
-            physicsClientId=cid,
-        )
+        self.plane = configure_world(pybullet, cid, params)
         self.bodies = np.full(self.num, -1, dtype=np.int64)
         self._env_of_body: dict[int, int] = {}
         for k in range(self.num):
@@ -189,94 +96,22 @@ class PybulletWorld:
         self.set_state(np.arange(self.num), np.repeat(self._parked[None], self.num, axis=0))
 
     # -- model -------------------------------------------------------------------------------
+    @property
+    def joint_ids(self) -> list[int]:
+        """PyBullet joint index of each of JOINT_NAMES."""
+        return self.layout.joint_ids
+
     def _load_robot(self, k: int) -> None:
-        """(Re)create env k's robot in its slot, with every setting described above."""
+        """(Re)create env k's robot in its slot (:func:`pybullet_model.load_robot_body`)."""
         p, cid = self._p, self.client
         old = int(self.bodies[k])
         if old >= 0:
             p.removeBody(old, physicsClientId=cid)
             del self._env_of_body[old]
-        flags = p.URDF_USE_SELF_COLLISION | p.URDF_USE_INERTIA_FROM_FILE
-        flags |= getattr(p, "URDF_IGNORE_VISUAL_SHAPES", 0)  # 10x faster to load
-        body = p.loadURDF(self._urdf, self.origin[k].tolist(), flags=flags, physicsClientId=cid)
+        group = slot_group(int(self.slots[k]))
+        body, self.layout = load_robot_body(p, cid, self._urdf, self.origin[k], group, self.layout)
         self.bodies[k] = body
         self._env_of_body[body] = k
-        if not self.joint_ids:
-            self._read_layout(body)
-        # Whole-body settings: PyBullet ignores the entire call if these go with a link >= 0.
-        p.changeDynamics(
-            body,
-            -1,
-            linearDamping=0.0,
-            angularDamping=0.0,
-            maxJointVelocity=_MAX_JOINT_VELOCITY,
-            physicsClientId=cid,
-        )
-        group = _slot_group(int(self.slots[k]))
-        for link in range(-1, self._num_links):
-            p.changeDynamics(
-                body,
-                link,
-                lateralFriction=1.0,
-                rollingFriction=0.0,
-                spinningFriction=0.0,
-                restitution=0.0,
-                jointDamping=0.0,
-                physicsClientId=cid,
-            )
-            p.setCollisionFilterGroupMask(
-                body, link, group, group | _STATIC_GROUP, physicsClientId=cid
-            )
-        for a, b in self._excluded_pairs:
-            p.setCollisionFilterPair(body, body, a, b, 0, physicsClientId=cid)
-        p.setJointMotorControlArray(
-            body, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12, physicsClientId=cid
-        )
-
-    def _read_layout(self, body: int) -> None:
-        """Joint and link indices by name, the pairs MuJoCo excludes, the inertial frame."""
-        p, cid = self._p, self.client
-        num_links = p.getNumJoints(body, physicsClientId=cid)
-        joint_index, link_index, parent, fixed = {}, {}, {}, {}
-        for j in range(num_links):
-            info = p.getJointInfo(body, j, physicsClientId=cid)
-            joint_index[info[1].decode()] = j
-            link_index[info[12].decode()] = j
-            parent[j] = info[16]
-            fixed[j] = info[2] == p.JOINT_FIXED
-        missing = [n for n in JOINT_NAMES if n not in joint_index]
-        missing += [n for n in FOOT_LINKS if n not in link_index]
-        if missing:
-            raise ValueError(f"{self._urdf}: no joint or link named {missing}")
-        self._num_links = num_links
-        self.joint_ids = [joint_index[n] for n in JOINT_NAMES]
-        self._foot_of_link = {link_index[n]: f for f, n in enumerate(FOOT_LINKS)}
-
-        def body_of(link: int) -> int:
-            # MuJoCo's body of a link: fixed-joint links belong to their moving ancestor.
-            while link >= 0 and fixed[link]:
-                link = parent[link]
-            return link
-
-        def parent_body(b: int) -> int | None:
-            return None if b < 0 else body_of(parent[b])
-
-        links = list(range(-1, num_links))
-        self._excluded_pairs = []
-        for i, a in enumerate(links):
-            for b in links[i + 1 :]:
-                ba, bb = body_of(a), body_of(b)
-                if ba == bb or parent_body(ba) == bb or parent_body(bb) == ba:
-                    self._excluded_pairs.append((a, b))
-        dyn = p.getDynamicsInfo(body, -1, physicsClientId=cid)
-        # Link -> inertial frame of the base: origin c (link frame), rotation Q (wxyz).
-        self._inertial_pos = np.array(dyn[3])
-        x, y, z, w = dyn[4]
-        self._inertial_quat = np.array([w, x, y, z])
-        # q ⊗ Q and q ⊗ Q⁻¹ as linear maps (row i is e_i ⊗ Q): cheaper at small N. Applied
-        # by _apply, not matmul, whose BLAS kernels round differently for different N.
-        self._times_inertial = quat_multiply(np.eye(4), self._inertial_quat)
-        self._times_inertial_inv = quat_multiply(np.eye(4), np.array([w, -x, -y, -z]))
 
     # -- state -------------------------------------------------------------------------------
     def set_state(self, ids: np.ndarray, rows: np.ndarray) -> None:
@@ -296,9 +131,9 @@ class PybulletWorld:
         quat = rows[:, STATE_SLICES["base_quat"]]
         quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
         rot = quat_to_matrix(quat)
-        offset = rot @ self._inertial_pos
+        offset = rot @ self.layout.inertial_pos
         com = rows[:, STATE_SLICES["base_pos"]] + offset + self.origin[ids]
-        com_quat = _apply(quat, self._times_inertial)
+        com_quat = _apply(quat, self.layout.times_inertial)
         ang = rows[:, STATE_SLICES["base_ang_vel"]]
         com_vel = rows[:, STATE_SLICES["base_lin_vel"]] + cross(ang, offset)
         joint_pos = rows[:, STATE_SLICES["joint_pos"]]
@@ -333,12 +168,12 @@ class PybulletWorld:
         base = np.array(base).reshape(len(ids), 13)
         joints = np.array(joints).reshape(len(ids), 12, 2)
         com_quat, ang = base[:, 3:7], base[:, 10:13]
-        quat = _apply(com_quat, self._times_inertial_inv)
+        quat = _apply(com_quat, self.layout.times_inertial_inv)
         # PyBullet hands back either sign of its quaternion; one sign (w >= 0) for the same
         # rotation, which is all the task uses (MuJoCo keeps whichever sign it integrates).
         quat *= np.where(quat[:, :1] < 0.0, -1.0, 1.0)
         self._rot = quat_to_matrix(quat)  # of the rows just read; step() reuses it
-        offset = self._rot @ self._inertial_pos
+        offset = self._rot @ self.layout.inertial_pos
         block = np.empty((len(ids), STATE_SIZE))
         block[:, STATE_SLICES["base_pos"]] = base[:, :3] - offset - self.origin[ids]
         block[:, STATE_SLICES["base_quat"]] = quat
@@ -362,7 +197,7 @@ class PybulletWorld:
         """Hold PD targets (num, 12) for one control step; (bad, foot, diverged) per env."""
         p, cid, params = self._p, self.client, self.params
         jids, torque_mode = self.joint_ids, p.TORQUE_CONTROL
-        plane, env_of, foot_of = self.plane, self._env_of_body, self._foot_of_link
+        plane, env_of, foot_of = self.plane, self._env_of_body, self.layout.foot_of_link
         bodies = [int(b) for b in self.bodies]
         kp, kd, effort, limit = params.kp, params.kd, self._effort, params.max_joint_speed
         diverged = self._poisoned.copy()

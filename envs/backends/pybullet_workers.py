@@ -24,7 +24,8 @@ import weakref
 import numpy as np
 
 from quadmimic.envs.backends.base import BackendParams
-from quadmimic.envs.backends.pybullet_backend import STATE_SIZE, PybulletWorld
+from quadmimic.envs.backends.pybullet_backend import PybulletWorld
+from quadmimic.envs.state import STATE_SIZE
 
 _FLAGS = 6  # bad contact, 4 feet, diverged
 _EXITED = (

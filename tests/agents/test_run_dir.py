@@ -57,3 +57,18 @@ def test_checkpoints_appear_only_when_complete(tmp_path):
     assert run.latest_checkpoint() is None  # a kill here leaves no iter_000004
     run.commit_checkpoint(tmp, 4)
     assert run.latest_checkpoint() == 4
+
+
+def test_the_run_contract_status_final_evaluation_and_lock(tmp_path):
+    run = RunDirectory(tmp_path / "runs" / "abc")
+    assert not run.is_finished() and run.final_eval() is None
+    run.initialise(train_config({"clips": "trot", "iterations": 1}))
+    run.set_status(state="running", iteration=1)
+    assert not run.is_finished()
+    run.set_status(state="finished", iteration=1)
+    assert run.is_finished()
+    run.eval_path("final").parent.mkdir(parents=True)
+    run.eval_path("final").write_text('{"eval/clips": 1}')
+    assert run.final_eval() == {"eval/clips": 1}
+    with run.lock():
+        assert (tmp_path / "runs" / ".locks" / "abc.lock").exists()

@@ -8,9 +8,9 @@ import shutil
 import subprocess
 import sys
 
+from quadmimic.assets.motions.builtin import trot_clip
+from quadmimic.assets.motions.clip import MotionClip, save_clip
 from quadmimic.benchmark.cli import main
-from quadmimic.envs.motion.builtin import trot_clip
-from quadmimic.envs.motion.clip import MotionClip, save_clip
 
 
 def test_build_then_up_to_date(capsys):

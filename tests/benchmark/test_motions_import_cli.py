@@ -4,11 +4,12 @@ import argparse
 
 import pytest
 
+from quadmimic.assets.motions import quality
+from quadmimic.assets.motions.builtin import trot_clip
+from quadmimic.assets.motions.clip import ClipFormatError, load_clip, save_clip
+from quadmimic.assets.motions.clipsets import resolve_clip
 from quadmimic.benchmark import motions_import_cli
 from quadmimic.benchmark.cli import main
-from quadmimic.envs.motion import quality
-from quadmimic.envs.motion.builtin import trot_clip
-from quadmimic.envs.motion.clip import ClipFormatError, load_clip, save_clip
 
 
 def test_register_adds_import_and_show_to_a_bare_parser():
@@ -30,21 +31,8 @@ def test_register_adds_import_and_show_to_a_bare_parser():
 def test_import_writes_a_checked_clip(shared_motions, tmp_path, capsys):
     source = shared_motions / "dog_keypoints" / "dog_trot_joint_pos.txt"
     out = tmp_path / "trot.npz"
-    code = main(
-        [
-            "motions",
-            "import",
-            str(source),
-            "--format",
-            "dog-keypoints",
-            "--type",
-            "trot",
-            "--name",
-            "dog_trot_a1",
-            "-o",
-            str(out),
-        ]
-    )
+    options = ["--format", "dog-keypoints", "--type", "trot", "--name", "dog_trot_a1", "-o"]
+    code = main(["motions", "import", str(source), *options, str(out)])
     assert code == 0
     clip = load_clip(out)
     assert clip.name == "dog_trot_a1" and clip.motion_type == "trot"
@@ -58,19 +46,8 @@ def test_a_failing_import_is_written_and_exits_1(shared_motions, tmp_path, capsy
     monkeypatch.setattr(quality, "check_clip", lambda clip: real(clip, strict))
     source = shared_motions / "laikago_clips" / "dog_trot.txt"
     out = tmp_path / "trot.npz"
-    code = main(
-        [
-            "motions",
-            "import",
-            str(source),
-            "--format",
-            "motion-imitation",
-            "--robot",
-            "laikago",
-            "-o",
-            str(out),
-        ]
-    )
+    options = ["--format", "motion-imitation", "--robot", "laikago", "-o"]
+    code = main(["motions", "import", str(source), *options, str(out)])
     assert code == 1 and out.is_file()  # never dropped silently
     captured = capsys.readouterr()
     assert "FAIL" in captured.out and "joint speed" in captured.err
@@ -101,15 +78,16 @@ def test_show_writes_a_recording(tmp_path, capsys):
     assert out.stat().st_size > 0 and "rerun" in capsys.readouterr().out
     assert main(["motions", "show", str(tmp_path / "none.npz"), "-o", str(out)]) == 2
     with pytest.raises(ClipFormatError, match="no such clip file"):
-        motions_import_cli.resolve_clip("nodataset/clip")
+        resolve_clip("nodataset/clip")
 
 
 def test_show_finds_a_clip_of_a_built_dataset(tmp_path):
-    datasets = pytest.importorskip("quadmimic.envs.motion.datasets")
+    from quadmimic.assets.motions import datasets
+
     datasets.build_dataset("smoke")
     first = datasets.clip_files("smoke", build=False)[0]
-    assert motions_import_cli.resolve_clip(f"smoke/{first.stem}").name == load_clip(first).name
+    assert resolve_clip(f"smoke/{first.stem}").name == load_clip(first).name
     with pytest.raises(ClipFormatError, match="no clip named 'nope'"):
-        motions_import_cli.resolve_clip("smoke/nope")
+        resolve_clip("smoke/nope")
     out = tmp_path / "smoke.rrd"
     assert main(["motions", "show", f"smoke/{first.stem}", "-o", str(out), "--no-meshes"]) == 0

@@ -6,10 +6,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from quadmimic.assets.robot.rotations import quat_from_axis_angle
 from quadmimic.envs import make
-from quadmimic.envs.backends.base import SimState
 from quadmimic.envs.backends.mujoco_model import FLOOR
-from quadmimic.envs.rotations import quat_from_axis_angle
+from quadmimic.envs.state import SimState
 from tests.conftest import BACKENDS
 
 UPSIDE_DOWN = quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.array(np.pi))
@@ -103,14 +103,8 @@ def test_termination_can_be_disabled(backend, motions):
 
 def _slide_after_push(backend, motions, friction: float, speed: float = 1.0) -> float:
     """Forward distance of the base 1 s after a push to ``speed`` m/s, holding the nominal pose."""
-    env = make(
-        "a1_imitation",
-        motions,
-        1,
-        backend=backend,
-        seed=0,
-        overrides={"sim.friction": friction, "early_termination": False},
-    )
+    overrides = {"sim.friction": friction, "early_termination": False}
+    env = make("a1_imitation", motions, 1, backend=backend, seed=0, overrides=overrides)
     env.reset(clip_ids=[0], start_times=[0.0])
     state = env.backend.get_state()
     start = state.base_pos[0, 0]

@@ -1,4 +1,5 @@
-"""Contract of the batched env, its Gymnasium view and its SB3 VecEnv, over every backend."""
+"""Contract of the batched env and its Gymnasium view, over every backend (the SB3 VecEnv:
+tests/agents/test_vec_env.py)."""
 
 from __future__ import annotations
 
@@ -6,12 +7,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
 from quadmimic.envs import ENVIRONMENTS, make
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.gym_env import ImitationGymEnv
-from quadmimic.envs.robot import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
 from quadmimic.envs.task import REWARD_TERMS
-from quadmimic.envs.vec_env import ImitationVecEnv
 from tests.conftest import BACKENDS
 
 pytestmark = pytest.mark.parametrize("backend", BACKENDS)
@@ -99,11 +99,17 @@ def test_reference_state_init_vs_evaluation_start(backend, motions):
     evaluation.close()
 
 
-def test_action_pipeline_moving_average_and_bounds(backend, motions):
-    env = make("a1_imitation", motions, 2, backend=backend, seed=0)
+def sent_targets(env) -> list[np.ndarray]:
+    """The PD targets the env hands its backend, one array per step from now on."""
     sent = []
     inner_step = env.backend.step
     env.backend.step = lambda targets: sent.append(targets.copy()) or inner_step(targets)
+    return sent
+
+
+def test_action_pipeline_moving_average_and_bounds(backend, motions):
+    env = make("a1_imitation", motions, 2, backend=backend, seed=0)
+    sent = sent_targets(env)
     env.reset(clip_ids=[0, 0], start_times=[0.0, 0.0])
     a1 = np.full((2, 12), 0.2)
     a2 = np.full((2, 12), -0.1)
@@ -126,9 +132,7 @@ def test_action_pipeline_moving_average_and_bounds(backend, motions):
 
 def test_action_prior_is_an_offset_from_the_reference(backend, motions):
     env = make("a1_imitation_action_prior", motions, 1, backend=backend, seed=0)
-    sent = []
-    inner_step = env.backend.step
-    env.backend.step = lambda targets: sent.append(targets.copy()) or inner_step(targets)
+    sent = sent_targets(env)
     env.reset(clip_ids=[1], start_times=[1.0])
     env.step(np.zeros((1, 12)))
     expected = motions.query(np.array([1]), np.array([1.02])).joint_pos
@@ -167,34 +171,6 @@ def test_gymnasium_view_passes_the_env_checker(backend, motions):
     *_, step_info = env.step(env.action_space.sample())
     assert {"reward/com", "reward/orientation", "reward/feet"} <= set(step_info)
     env.close()
-
-
-def test_sb3_vecenv_autoresets_and_ppo_runs(backend, motions):
-    from stable_baselines3 import PPO
-
-    venv = ImitationVecEnv(
-        make(
-            "a1_imitation", motions, 4, backend=backend, seed=0, overrides={"episode_length_s": 0.2}
-        )
-    )
-    venv.seed(0)
-    obs = venv.reset()
-    assert obs.shape == (4, 234)
-    for _ in range(10):
-        venv.step_async(np.zeros((4, 12), dtype=np.float32))
-        obs, _, dones, infos = venv.step_wait()
-        if dones.any():
-            i = int(np.flatnonzero(dones)[0])
-            assert infos[i]["terminal_observation"].shape == (234,)
-            assert infos[i]["episode"]["l"] == 10 and "reward/com" in infos[i]["episode"]
-            assert infos[i]["TimeLimit.truncated"]
-            break
-    else:
-        pytest.fail("no episode ended within its 10-step limit")
-    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(256)
-    assert len(model.ep_info_buffer) > 0
-    venv.close()
 
 
 def test_unknown_backend_is_a_clear_error(backend, motions):
@@ -239,36 +215,3 @@ def test_sampler_is_used_and_told_how_episodes_end(backend, motions):
         env.step(np.zeros((2, 12)))
     assert sampler.ended[-1] == ([1], [False])  # env 1 reached its 5-step limit
     env.close()
-
-
-def test_a_policy_trained_on_one_backend_runs_on_the_others(backend, motions):
-    """Backends are interchangeable for the same task: equal spaces, and the same seed gives
-    the same episodes and the same first observation, so a policy evaluates anywhere."""
-    from stable_baselines3 import PPO
-
-    others = [b for b in BACKENDS if b != backend]
-    if not others:
-        pytest.skip("only one backend is installed")
-    overrides = {"episode_length_s": 0.2}
-    train = ImitationVecEnv(
-        make("a1_imitation", motions, 2, backend=backend, seed=0, overrides=overrides)
-    )
-    model = PPO("MlpPolicy", train, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
-    model.learn(32)
-    train.seed(5)
-    first = train.reset()
-    for other in others:
-        venv = ImitationVecEnv(
-            make("a1_imitation", motions, 2, backend=other, seed=0, overrides=overrides)
-        )
-        assert venv.observation_space == train.observation_space
-        assert venv.action_space == train.action_space
-        venv.seed(5)
-        obs = venv.reset()
-        np.testing.assert_allclose(obs, first, atol=1e-6)
-        for _ in range(12):  # past the 10-step episode end: auto-reset works too
-            actions, _ = model.predict(obs, deterministic=True)
-            obs, rewards, _, _ = venv.step(actions)
-            assert obs.shape == first.shape and np.all(np.isfinite(rewards))
-        venv.close()
-    train.close()

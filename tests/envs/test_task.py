@@ -5,17 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from quadmimic.assets.robot.rotations import quat_from_yaw, quat_to_matrix
 from quadmimic.envs import make
-from quadmimic.envs.backends.base import SimState
 from quadmimic.envs.config import RewardConfig, TaskConfig
-from quadmimic.envs.rotations import quat_from_yaw, quat_to_matrix
-from quadmimic.envs.task import (
-    ObservationLayout,
-    observation,
-    query_window,
-    reward_terms,
-    robot_features,
-)
+from quadmimic.envs.observation import ObservationLayout, observation
+from quadmimic.envs.state import SimState
+from quadmimic.envs.task import query_window, reward_terms, robot_features
 
 
 def test_layout_matches_the_paper():

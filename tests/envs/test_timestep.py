@@ -5,21 +5,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from quadmimic.assets.robot.kinematics import standing_height
 from quadmimic.envs import make
-from quadmimic.envs.motion.builtin import standing_height
 from quadmimic.envs.task import robot_features
 from tests.conftest import BACKENDS
 
 
 def _replay_trot(backend, motions, timestep: float, seconds: float = 2.0):
     """Hold the trot reference's joint angles as PD targets; CoM and foot heights per step."""
+    overrides = {"sim.timestep": timestep, "early_termination": False}
     env = make(
-        "a1_imitation_action_prior",
-        motions,
-        1,
-        backend=backend,
-        seed=0,
-        overrides={"sim.timestep": timestep, "early_termination": False},
+        "a1_imitation_action_prior", motions, 1, backend=backend, seed=0, overrides=overrides
     )
     env.reset(clip_ids=[1], start_times=[0.0])
     com, lowest_foot = [], []

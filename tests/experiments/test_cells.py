@@ -55,7 +55,8 @@ def test_unknown_names_are_config_errors():
 def test_grid_enqueues_the_longest_cell_first_and_keeps_the_rest_in_order(tmp_path):
     import optuna
 
-    from quadmimic.experiments.registry import KEY_ATTR, create_grid, open_storage
+    from quadmimic.experiments.grid import KEY_ATTR, create_grid
+    from quadmimic.experiments.queue import open_storage
 
     cells = expand("all", "nightly", 1)
     storage = open_storage(f"sqlite:///{tmp_path / 'registry.db'}")

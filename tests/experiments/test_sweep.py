@@ -24,8 +24,8 @@ from optuna.trial import TrialState
 from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.benchmark.cli import main
 from quadmimic.envs.config import ConfigError
-from quadmimic.experiments.registry import open_storage
-from quadmimic.experiments.sweep import SweepRequest, open_sweep, run_sweep
+from quadmimic.experiments.queue import open_storage
+from quadmimic.experiments.sweep import SweepRequest, open_sweep, retrain_best, run_sweep
 from quadmimic.experiments.sweep_space import SWEEPS, make_setup, objective_value
 from quadmimic.reports.sweep_report import build_sweep_report
 
@@ -110,6 +110,7 @@ def test_smoke_sweep_of_three_trials_completes(smoke_sweep):
 def test_report_has_best_vs_paper_importances_history_and_seed_intervals(smoke_sweep, monkeypatch):
     home, url, _, _, _ = smoke_sweep
     monkeypatch.setenv("QUADMIMIC_HOME", str(home))
+    retrain_best(None, url, seeds=2)  # trains seed 1 of both (seed 0 is the sweep's own)
     path = build_sweep_report(None, home / "report", storage=url, seeds=2)
     text = path.read_text()
     for heading in (

@@ -20,8 +20,8 @@ import pandas as pd
 import pytest
 from optuna.trial import TrialState
 
-from quadmimic.experiments.registry import KEY_ATTR, grid_name, open_storage
-from quadmimic.experiments.runner import RunRequest, prepare
+from quadmimic.experiments.grid import KEY_ATTR, RunRequest, grid_name, prepare
+from quadmimic.experiments.queue import open_storage
 
 GRID = ["obs_window", "--preset", "smoke", "--seeds", "2", "--heartbeat", "1"]
 SMOKE_ITERATIONS = 4
@@ -51,6 +51,11 @@ def _bench(*args: str) -> list[str]:
     return [sys.executable, "-m", "quadmimic.benchmark.cli", *args]
 
 
+def _run_bench(*args: str) -> subprocess.CompletedProcess:
+    """``bench ARGS`` to its end, its output captured."""
+    return subprocess.run(_bench(*args), capture_output=True, text=True, timeout=600)
+
+
 def _study(url: str) -> optuna.Study:
     name = grid_name("obs_window", "smoke", 2, "mujoco")
     return optuna.load_study(study_name=name, storage=open_storage(url, heartbeat_s=1))
@@ -68,12 +73,7 @@ def _assert_metrics_once(run_dir) -> None:
 
 
 def test_two_workers_complete_a_four_cell_grid(storage_url, tmp_path):
-    out = subprocess.run(
-        _bench("run", *GRID, "--workers", "2", "--storage", storage_url, "--json"),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    out = _run_bench("run", *GRID, "--workers", "2", "--storage", storage_url, "--json")
     assert out.returncode == 0, out.stderr[-3000:]
     study = _study(storage_url)
     _assert_each_cell_done_once(study)
@@ -107,12 +107,7 @@ def test_a_killed_workers_cell_is_finished_by_another(storage_url):
     os.kill(first.pid, signal.SIGKILL)
     first.wait()
 
-    second = subprocess.run(
-        _bench("worker", *GRID, "--storage", storage_url),
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    second = _run_bench("worker", *GRID, "--storage", storage_url)
     assert second.returncode == 0, second.stderr[-3000:]
     study = _study(storage_url)
     _assert_each_cell_done_once(study)

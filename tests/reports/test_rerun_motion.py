@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadmimic.envs.kinematics import forward_kinematics
-from quadmimic.envs.motion.builtin import trot_clip
-from quadmimic.envs.motion.library import MotionLibrary
-from quadmimic.envs.robot import load_robot
-from quadmimic.envs.rotations import quat_multiply, quat_to_matrix
+from quadmimic.assets.motions.builtin import trot_clip
+from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.rotations import quat_multiply, quat_to_matrix
+from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.reports.rerun_motion import robot_transforms, write_motion_recording
 
 RERUN = Path(sys.executable).with_name("rerun")
@@ -30,7 +30,7 @@ def test_recording_of_a_clip_verifies(tmp_path, meshes):
     clip = trot_clip(duration=1.0)
     path = write_motion_recording(clip, tmp_path / "out" / "trot.rrd", meshes=meshes)
     assert path.is_file() and path.stat().st_size > 0
-    assert not list(path.parent.glob(".*.tmp"))  # written in place atomically
+    assert not list(path.parent.glob(".*.tmp*"))  # written in place atomically
     done = _verify(path)
     assert done.returncode == 0, done.stdout + done.stderr
     if meshes:  # the A1 meshes make most of the file

@@ -27,8 +27,11 @@ def test_rollout_recording_verifies(motions, tmp_path):
         result = evaluator.run(lambda obs: np.zeros((obs.shape[0], 12)), record=[1])
     finally:
         evaluator.close()
-    path = write_rollout_recording(tmp_path / "trot.rrd", result.rollouts[1], motions, 1)
+    rollout = result.rollouts[1]
+    path = write_rollout_recording(
+        tmp_path / "trot.rrd", rollout.arrays(), rollout.terminated, motions, 1
+    )
     assert path.stat().st_size > 10_000
-    assert not list(tmp_path.glob(".*.tmp"))
+    assert not list(tmp_path.glob(".*.tmp*"))
     verify = subprocess.run([_rerun_cli(), "rrd", "verify", str(path)], capture_output=True)
     assert verify.returncode == 0, verify.stderr.decode()

@@ -26,9 +26,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from quadmimic.assets.robot.a1 import LEGS
 from quadmimic.envs import make
-from quadmimic.envs.robot import LEGS
-from quadmimic.envs.task import observation, query_window, reward_terms, robot_features
+from quadmimic.envs.observation import observation
+from quadmimic.envs.task import query_window, reward_terms, robot_features
 from tests.conftest import BACKENDS
 
 pytestmark = pytest.mark.skipif(

@@ -11,19 +11,16 @@ import time
 import numpy as np
 import pytest
 
+from quadmimic.assets.robot.a1 import FOOT_LINKS, JOINT_NAMES, NOMINAL_POSE
+from quadmimic.assets.robot.kinematics import forward_kinematics, standing_height
+from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.rotations import quat_from_axis_angle, quat_multiply, quat_normalize
 from quadmimic.envs.backends import BackendParams, backend_import_status, create_backend
-from quadmimic.envs.backends.base import SimState
-from quadmimic.envs.kinematics import forward_kinematics
-from quadmimic.envs.motion.builtin import standing_height
-from quadmimic.envs.robot import FOOT_LINKS, JOINT_NAMES, NOMINAL_POSE, load_robot
-from quadmimic.envs.rotations import quat_from_axis_angle, quat_multiply, quat_normalize
+from quadmimic.envs.state import SimState, pack_state
 
 p = pytest.importorskip("pybullet")
-from quadmimic.envs.backends.pybullet_backend import (  # noqa: E402  (needs pybullet)
-    PybulletWorld,
-    pack_state,
-    slot_origin,
-)
+from quadmimic.envs.backends.pybullet_backend import PybulletWorld  # noqa: E402  (pybullet)
+from quadmimic.envs.backends.pybullet_model import slot_origin  # noqa: E402
 from quadmimic.envs.backends.pybullet_workers import WorkerError  # noqa: E402
 
 ROBOT = load_robot()
@@ -155,7 +152,9 @@ def test_model_matches_the_urdf_and_the_mujoco_settings(world):
 
 def test_excluded_collision_pairs_are_mujocos(world):
     """MuJoCo merges fixed links into their moving parent and skips parent-child bodies."""
-    excluded = {frozenset((_name(world, a), _name(world, b))) for a, b in world._excluded_pairs}
+    excluded = {
+        frozenset((_name(world, a), _name(world, b))) for a, b in world.layout.excluded_pairs
+    }
     for pair in [
         ("FR_upper_shoulder", "FR_upper"),  # the shoulder cap belongs to FR_hip
         ("FR_toe", "FR_upper"),  # the toe belongs to FR_lower, a child of FR_upper
@@ -355,7 +354,7 @@ def test_mujoco_alone_never_imports_pybullet():
     code = (
         "import sys, numpy as np\n"
         "from quadmimic.envs import make, MotionLibrary\n"
-        "from quadmimic.envs.motion.builtin import stand_clip\n"
+        "from quadmimic.assets.motions.builtin import stand_clip\n"
         "env = make('a1_imitation', MotionLibrary([stand_clip()]), 2, backend='mujoco')\n"
         "env.reset(); env.step(np.zeros((2, 12))); env.close()\n"
         "assert 'pybullet' not in sys.modules, 'pybullet was imported'\n"

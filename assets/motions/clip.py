@@ -1,0 +1,217 @@
+"""One reference clip: schema, validation and the versioned on-disk format.
+
+File format (``.npz``, version 1): arrays ``root_pos`` (F, 3) m, ``root_quat`` (F, 4) unit
+quaternions wxyz, ``joint_pos`` (F, 12) rad in JOINT_NAMES order, and ``meta``, a UTF-8 JSON
+document stored as uint8: ``{"format": "quadmimic-clip", "version": 1, "name", "motion_type",
+"fps", "joint_order", "quat_order": "wxyz", "info": {...}}``. Files are written with fixed zip
+timestamps, so the same clip always gives the same bytes, and atomically, so an interrupted
+write never leaves a half file under the final name.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadmimic.assets.robot.a1 import JOINT_NAMES
+from quadmimic.assets.storage import write_atomic
+
+CLIP_FORMAT = "quadmimic-clip"
+CLIP_FORMAT_VERSION = 1
+MOTION_TYPES = (
+    "stand",
+    "step",
+    "pace",
+    "trot",
+    "gallop",
+    "jump",
+    "turn_left",
+    "turn_right",
+    "sit",
+    "lie",
+    "turn_left_in_place",
+    "turn_right_in_place",
+    "triangle",
+    "star",
+    "random_mixed",
+    "imported",
+)
+QUAT_NORM_TOLERANCE = 1e-3
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+class ClipFormatError(ValueError):
+    """A clip (in memory or on disk) is malformed; the message names the source and problem."""
+
+
+@dataclass(frozen=True, eq=False)
+class MotionClip:
+    """A kinematic reference for the A1 (the base is the URDF trunk frame)."""
+
+    name: str
+    motion_type: str
+    fps: float
+    root_pos: np.ndarray
+    root_quat: np.ndarray
+    joint_pos: np.ndarray
+    info: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        where = self.source if self.source != "<memory>" else f"clip {self.name!r}"
+        root_pos, root_quat, joint_pos = (
+            _as_array(where, key, getattr(self, key))
+            for key in ("root_pos", "root_quat", "joint_pos")
+        )
+        _check(
+            where, isinstance(self.name, str) and self.name != "", "name must be a non-empty string"
+        )
+        _check(
+            where,
+            self.motion_type in MOTION_TYPES,
+            f"unknown motion_type {self.motion_type!r} (known: {', '.join(MOTION_TYPES)})",
+        )
+        _check(
+            where,
+            isinstance(self.fps, (int, float))
+            and not isinstance(self.fps, bool)
+            and math.isfinite(self.fps)
+            and self.fps > 0,
+            f"fps must be a positive number, got {self.fps!r}",
+        )
+        frames = root_pos.shape[0] if root_pos.ndim == 2 else -1
+        for key, arr, width in (
+            ("root_pos", root_pos, 3),
+            ("root_quat", root_quat, 4),
+            ("joint_pos", joint_pos, len(JOINT_NAMES)),
+        ):
+            _check(
+                where,
+                arr.ndim == 2 and arr.shape[1] == width,
+                f"{key} has shape {arr.shape}, expected (frames, {width})",
+            )
+            _check(
+                where,
+                arr.shape[0] == frames,
+                f"{key} has {arr.shape[0]} frames but root_pos has {frames}",
+            )
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                frame = int(np.argwhere(bad)[0, 0])
+                raise ClipFormatError(f"{where}: {key} has a non-finite value at frame {frame}")
+        _check(where, frames >= 1, "clip has no frames")
+        norms = np.linalg.norm(root_quat, axis=1)
+        worst = int(np.argmax(np.abs(norms - 1.0)))
+        _check(
+            where,
+            abs(norms[worst] - 1.0) <= QUAT_NORM_TOLERANCE,
+            f"root_quat is not unit at frame {worst} (norm {norms[worst]:.6f})",
+        )
+        object.__setattr__(self, "root_pos", root_pos)
+        object.__setattr__(self, "root_quat", root_quat / norms[:, None])
+        object.__setattr__(self, "joint_pos", joint_pos)
+        object.__setattr__(self, "fps", float(self.fps))
+        object.__setattr__(self, "info", dict(self.info))
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.root_pos.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return (self.num_frames - 1) / self.fps
+
+
+def _check(where: str, condition: bool, message: str) -> None:
+    if not condition:
+        raise ClipFormatError(f"{where}: {message}")
+
+
+def _as_array(where: str, key: str, value: Any) -> np.ndarray:
+    try:
+        return np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ClipFormatError(f"{where}: {key} is not a numeric array ({exc})") from exc
+
+
+def save_clip(clip: MotionClip, path: str | os.PathLike) -> Path:
+    """Write ``clip`` to ``path`` (``.npz``), byte-for-byte deterministic and atomic."""
+    path = Path(path)
+    meta = {
+        "format": CLIP_FORMAT,
+        "version": CLIP_FORMAT_VERSION,
+        "name": clip.name,
+        "motion_type": clip.motion_type,
+        "fps": clip.fps,
+        "joint_order": list(JOINT_NAMES),
+        "quat_order": "wxyz",
+        "info": clip.info,
+    }
+    arrays = {
+        "meta": np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8),
+        "root_pos": clip.root_pos,
+        "root_quat": clip.root_quat,
+        "joint_pos": clip.joint_pos,
+    }
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for key, array in arrays.items():
+            entry = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_EPOCH)
+            entry.compress_type = zipfile.ZIP_DEFLATED
+            payload = io.BytesIO()
+            np.lib.format.write_array(payload, np.ascontiguousarray(array), allow_pickle=False)
+            archive.writestr(entry, payload.getvalue())
+    return write_atomic(path, buffer.getvalue())
+
+
+def load_clip(path: str | os.PathLike) -> MotionClip:
+    """Read and validate a clip file; any problem raises :class:`ClipFormatError`."""
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise ClipFormatError(f"{where}: no such file")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            contents = {key: data[key] for key in data.files}
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise ClipFormatError(f"{where}: not a quadmimic clip file ({exc})") from exc
+    if "meta" not in contents:
+        raise ClipFormatError(f"{where}: missing 'meta' entry (not a quadmimic clip file)")
+    try:
+        meta = json.loads(contents["meta"].tobytes().decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ClipFormatError(f"{where}: 'meta' is not valid JSON ({exc})") from exc
+    if not isinstance(meta, dict) or meta.get("format") != CLIP_FORMAT:
+        raise ClipFormatError(f"{where}: 'meta.format' is not {CLIP_FORMAT!r}")
+    if meta.get("version") != CLIP_FORMAT_VERSION:
+        raise ClipFormatError(
+            f"{where}: unknown clip format version {meta.get('version')!r} "
+            f"(this quadmimic reads version {CLIP_FORMAT_VERSION})"
+        )
+    if meta.get("joint_order") != list(JOINT_NAMES):
+        raise ClipFormatError(f"{where}: joint_order differs from {list(JOINT_NAMES)}")
+    if meta.get("quat_order") != "wxyz":
+        raise ClipFormatError(f"{where}: quat_order must be 'wxyz', got {meta.get('quat_order')!r}")
+    for key in ("root_pos", "root_quat", "joint_pos", "name", "motion_type", "fps"):
+        if key not in contents and key not in meta:
+            raise ClipFormatError(f"{where}: missing {key!r}")
+    return MotionClip(
+        name=meta["name"],
+        motion_type=meta["motion_type"],
+        fps=meta["fps"],
+        root_pos=contents["root_pos"],
+        root_quat=contents["root_quat"],
+        joint_pos=contents["joint_pos"],
+        info=meta.get("info", {}),
+        source=where,
+    )

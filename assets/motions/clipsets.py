@@ -1,0 +1,72 @@
+"""Clip sets by name: the one grammar every command, config and report uses to name clips.
+
+A clip set is
+
+- a built-in set: ``trot``, ``stand``, ``stand_trot`` (made from the robot model, no build);
+- a dataset name (:data:`~quadmimic.assets.motions.datasets.DATASETS`; built on first use);
+- a directory of ``.npz`` clips (in its manifest's order, if it has one) or one clip file;
+- ``SET:sel1,sel2``: the clips of ``SET`` whose motion type or name is listed, in ``SET``'s
+  order (``validation:star``, ``paper:jump``, ``smoke:trot_000``).
+
+Commands that act on one clip (``bench motions show``) name it by :func:`resolve_clip`: a
+clip file, or ``DATASET/CLIP`` with ``CLIP`` a file stem or clip name of a built dataset.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from quadmimic.assets.motions.builtin import stand_clip, trot_clip
+from quadmimic.assets.motions.clip import ClipFormatError, MotionClip, load_clip
+
+# Small sets that need no dataset build: the trot benchmark and tests use them.
+BUILTIN_SETS: dict[str, Callable[[], list[MotionClip]]] = {
+    "trot": lambda: [trot_clip()],
+    "stand": lambda: [stand_clip()],
+    "stand_trot": lambda: [stand_clip(), trot_clip()],
+}
+
+
+def load_clip_set(spec: str, build: bool = True) -> list[MotionClip]:
+    """The clips of clip set ``spec`` (see the module docstring), in order.
+
+    A dataset that is not built yet is built first, unless ``build`` is False (then
+    :class:`~quadmimic.assets.motions.datasets.DatasetError`).
+    """
+    base, sep, selector = spec.partition(":")
+    if sep and not Path(spec).exists():
+        clips = load_clip_set(base, build)
+        wanted = [s.strip() for s in selector.split(",") if s.strip()]
+        chosen = [c for c in clips if c.motion_type in wanted or c.name in wanted]
+        if not chosen:
+            types = sorted({c.motion_type for c in clips})
+            raise ValueError(f"no clip of {base!r} matches {selector!r} (types: {types})")
+        return chosen
+    if spec in BUILTIN_SETS:
+        return BUILTIN_SETS[spec]()
+    from quadmimic.assets.motions import datasets
+
+    return [load_clip(path) for path in datasets.clip_files(spec, build)]
+
+
+def resolve_clip(spec: str) -> MotionClip:
+    """A clip file path, or ``DATASET/CLIPNAME`` of a built dataset (by clip name or stem)."""
+    path = Path(spec).expanduser()
+    if path.is_file():
+        return load_clip(path)
+    dataset, sep, clip_name = spec.partition("/")
+    if sep:
+        from quadmimic.assets.motions import datasets
+
+        if dataset in datasets.DATASETS:
+            files = datasets.clip_files(dataset, build=False)
+            for file in files:
+                if file.stem == clip_name:
+                    return load_clip(file)
+            for file in files:
+                clip = load_clip(file)
+                if clip.name == clip_name:
+                    return clip
+            raise ClipFormatError(f"dataset {dataset!r} has no clip named {clip_name!r}")
+    raise ClipFormatError(f"{spec}: no such clip file (and not DATASET/CLIPNAME)")

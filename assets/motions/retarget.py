@@ -1,0 +1,384 @@
+"""Keypoint retargeting onto the A1: hips and toes of a source animal or robot -> a clip.
+
+The algorithm follows Peng et al. 2020, which the paper uses (Sec. III-A): corresponding hip
+and toe keypoints, scaled by 0.825, drive an inverse-kinematics fit of the A1; then the
+artifacts the paper names are removed (ground penetration, foot skating, jitter), with
+sitting handled. Frames and conventions:
+
+- Input keypoints are world positions, **z-up**, metres at the source's size, legs in the
+  A1 order FR, FL, RR, RL; ``hips`` are rigid on the source's trunk (shoulder / hip joints).
+- The output follows :mod:`quadmimic.assets.motions.clip`: the root is the A1 trunk frame (its
+  origin is the centroid of the four hip joints); feet are foot-sphere centres, so a foot on
+  the ground has its centre at ``robot.foot_radius`` (0.02 m).
+- The clip starts at the origin facing +x: the first hip centroid is moved to x = y = 0 and
+  the first heading turned to yaw 0 (``info["source_transform"]``).
+
+Pipeline (all frames at once; loops only over legs, contact runs and solver iterations):
+
+1. resample to ``fps`` (linear), scale about the world origin, zero-phase low-pass (a
+   Gaussian whose -3 dB point is ``cutoff_hz`` = 8 Hz: above a run's 3 Hz stride and its
+   first harmonics, below capture jitter);
+2. trunk: x axis from the rear to the front hip midpoints (heading and pitch), y axis from
+   the right to the left hips (roll), origin at the hip centroid;
+3. sitting: the A1's front and rear hip pairs are kept above a floor (a smooth max; the
+   trunk pivots about the other pair). A sitting dog has its rear hips ~3 cm up, where the
+   A1's folded rear legs would bury knees and trunk. The floor is ``sit_min_hip_height``
+   (0.12 m) for motion types ``sit`` / ``lie`` and ``min_hip_height`` (0.16 m) otherwise;
+   then any knee (calf joint) below ``knee_clearance`` raises its pair's floor by the
+   deficit around that frame and the fit runs again. With the paper's calf bound (-2.1 rad,
+   a fold of at least 60 deg) an A1 with a knee on the ground cannot have that hip lower
+   than ~0.19 m, which is where sits end up (nose up, rear knees just above the ground);
+4. foot targets: the A1 hip + the source's hip-to-toe vector + ``lateral_offset`` sideways
+   in the heading frame (a source foot under its hip maps to an A1 foot under its thigh
+   joint); height above that foot's resting height (a low percentile of its track) plus the
+   foot radius; then moved into the A1's bounded workspace (the dog reaches further);
+5. foot skating: a foot is in contact when near its resting height and slow (runs shorter
+   than ``min_phase_frames`` removed); each contact run is locked to one point on the
+   ground (its median, moved until the leg reaches it all along), the correction is
+   interpolated across the swings in between (lift-off and touchdown blend), and swing
+   feet stay ``swing_clearance`` up, above the quality check's contact margin;
+6. IK under the paper's joint bounds (:mod:`quadmimic.assets.motions.retarget_ik`): where a
+   stance foot is out of reach the trunk moves a little (whole-body IK, its correction
+   low-passed at ``trunk_cutoff_hz`` = 3 Hz); a stance foot that cannot reach down lifts in
+   place, one that still cannot hold its lock becomes a short step
+   (``info["unheld_contact_frames"]``);
+7. the root is lifted wherever a foot, knee or trunk corner would still be below the ground
+   (a smoothed lift that never undershoots).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from quadmimic.assets.motions.clip import MotionClip
+from quadmimic.assets.motions.retarget_contacts import (
+    clean_phases,
+    lock_stance,
+    run_labels,
+    run_mean,
+    run_median,
+)
+from quadmimic.assets.motions.retarget_filters import cover, gaussian_lowpass, resample, smooth_max
+from quadmimic.assets.motions.retarget_ik import (
+    STANCE_WEIGHTS,
+    SWING_WEIGHTS,
+    bounded_leg_ik,
+    whole_body_ik,
+)
+from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER
+from quadmimic.assets.robot.ik import leg_ik
+from quadmimic.assets.robot.kinematics import forward_kinematics, trunk_corners
+from quadmimic.assets.robot.model import RobotDescription, load_robot
+from quadmimic.assets.robot.rotations import matrix_to_quat, matrix_to_rotvec, rotvec_to_matrix
+from quadmimic.assets.validation import require_numbers
+
+SIT_MOTION_TYPES = ("sit", "lie")
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    """Parameters of :func:`retarget_keypoints`; lengths in m (A1 size), times in s."""
+
+    scale: float = 0.825
+    lateral_offset: float | None = None  # None: the A1's hip-to-thigh offset (0.085 m)
+    fps: float = 60.0
+    cutoff_hz: float = 8.0
+    trunk_cutoff_hz: float = 3.0
+    ground_percentile: float = 10.0
+    contact_height: float = 0.02
+    contact_speed: float = 0.4
+    min_phase_frames: int = 3
+    swing_clearance: float = 0.012
+    min_hip_height: float = 0.16
+    sit_min_hip_height: float = 0.12
+    knee_clearance: float = 0.02
+    knee_iterations: int = 5
+
+    def __post_init__(self) -> None:
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        if values["lateral_offset"] is None:  # None: the A1's own offset
+            del values["lateral_offset"]
+        require_numbers("RetargetConfig", values)
+        for name in ("scale", "fps", "cutoff_hz", "trunk_cutoff_hz"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"RetargetConfig.{name} must be positive")
+        if not 0.0 <= self.ground_percentile <= 100.0:
+            raise ValueError("RetargetConfig.ground_percentile must be in [0, 100]")
+        if self.min_phase_frames < 1 or self.knee_iterations < 0:
+            raise ValueError("RetargetConfig: min_phase_frames >= 1 and knee_iterations >= 0")
+
+
+@dataclass(frozen=True, eq=False)
+class Keypoints:
+    """Source keypoints: ``hips`` and ``toes`` (T, 4, 3), world z-up, legs FR, FL, RR, RL."""
+
+    hips: np.ndarray
+    toes: np.ndarray
+    fps: float
+    source: str = "<memory>"
+
+    def __post_init__(self) -> None:
+        hips = np.asarray(self.hips, dtype=float)
+        toes = np.asarray(self.toes, dtype=float)
+        for key, arr in (("hips", hips), ("toes", toes)):
+            if arr.ndim != 3 or arr.shape[1:] != (4, 3):
+                raise ValueError(f"{self.source}: {key} has shape {arr.shape}, expected (T, 4, 3)")
+            if not np.isfinite(arr).all():
+                raise ValueError(f"{self.source}: {key} has non-finite values")
+        if hips.shape != toes.shape or len(hips) < 2:
+            raise ValueError(f"{self.source}: hips and toes need the same frames, at least 2")
+        if not (math.isfinite(self.fps) and self.fps > 0):
+            raise ValueError(f"{self.source}: fps must be positive, got {self.fps!r}")
+        object.__setattr__(self, "hips", hips)
+        object.__setattr__(self, "toes", toes)
+        object.__setattr__(self, "fps", float(self.fps))
+
+
+@dataclass(frozen=True, eq=False)
+class RetargetResult:
+    """The clip plus what produced it, in the clip's (canonical) world frame."""
+
+    clip: MotionClip
+    hips: np.ndarray  # (T, 4, 3) scaled, smoothed source hips
+    toes: np.ndarray  # (T, 4, 3) scaled, smoothed source toes
+    foot_targets: np.ndarray  # (T, 4, 3) the IK targets after skating / penetration removal
+    contacts: np.ndarray  # (T, 4) bool, contact phases used for the foot locks
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def _project_reachable(
+    robot: RobotDescription,
+    raw: np.ndarray,
+    contacts: np.ndarray,
+    pos: np.ndarray,
+    rot: np.ndarray,
+    quat: np.ndarray,
+    clearance: float,
+    passes: int = 2,
+) -> np.ndarray:
+    """Move foot targets into the A1's bounded workspace (the dog reaches further).
+
+    Each target becomes the foot of the analytic IK clipped to the bounds: not the nearest
+    reachable point, but a continuous function of the target, so a swing that leaves the
+    workspace (a rear leg swept far back, legs crossing in a turn) stays a smooth swing. A
+    swing foot this brings below the swing clearance is raised again and re-projected;
+    contact frames keep their height (the trunk moves for them in :func:`whole_body_ik`).
+    """
+    floor = robot.foot_radius + clearance
+    out = raw
+    for _ in range(passes):
+        feet_base = np.einsum("nji,nlj->nli", rot, out - pos[:, None, :])
+        joints = np.clip(leg_ik(robot, feet_base), JOINT_LOWER, JOINT_UPPER)
+        out = forward_kinematics(robot, pos, quat, joints).feet
+        out[..., 2] = np.where(contacts, raw[..., 2], np.maximum(out[..., 2], floor))
+    return out
+
+
+def _reachable_locks(
+    robot: RobotDescription,
+    raw: np.ndarray,
+    contacts: np.ndarray,
+    labels: np.ndarray,
+    pos: np.ndarray,
+    rot: np.ndarray,
+    fps: float,
+    trunk_cutoff_hz: float,
+    rounds: int = 4,
+    iterations: int = 4,
+    tolerance: float = 1e-3,
+    hold: float = 1e-3,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Foot targets with each contact run locked to one point, and the pose that holds it.
+
+    The lock starts at the run's median. :func:`whole_body_ik` finds how far the trunk has to
+    move (per frame) to keep the locks reachable within the joint bounds; that correction is
+    low-passed (``trunk_cutoff_hz``) so the trunk does not jitter, and the legs are solved
+    again with the trunk fixed. Where a lock is still missed at some frames of its run, the
+    lock moves by the mean miss of those frames (alternating projections onto the frames'
+    reachable sets). Contact frames still more than ``hold`` off their lock are turned into
+    swing frames. Returns targets, trunk position, rotation, joints and the contacts.
+    """
+    locks = run_median(raw[..., :2], labels)
+    weights = np.where(contacts[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
+    targets = lock_stance(raw, contacts, locks, robot.foot_radius)
+    feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
+    joints = bounded_leg_ik(robot, feet_base, weights, rot)
+    for _ in range(rounds):
+        feet = forward_kinematics(robot, pos, matrix_to_quat(rot), joints).feet
+        if not (contacts & (np.linalg.norm(feet[..., :2] - locks, axis=-1) > tolerance)).any():
+            break
+        # Only frames where a foot misses its target need the trunk to move; the rest stay.
+        rows = np.flatnonzero((np.linalg.norm(feet - targets, axis=-1) > tolerance).any(1))
+        pos_w, rot_w = pos.copy(), rot.copy()
+        pos_w[rows], rot_w[rows], _ = whole_body_ik(
+            robot, targets[rows], weights[rows], pos[rows], rot[rows], joints[rows]
+        )
+        shift = gaussian_lowpass(pos_w - pos, fps, trunk_cutoff_hz)
+        turn = matrix_to_rotvec(rot_w @ np.swapaxes(rot, 1, 2))
+        pos = pos + shift
+        rot = rotvec_to_matrix(gaussian_lowpass(turn, fps, trunk_cutoff_hz)) @ rot
+        for _ in range(iterations + 1):
+            feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
+            joints = bounded_leg_ik(robot, feet_base, weights, rot)
+            feet_miss = _miss(robot, pos, rot, joints, locks)
+            # A stance foot the leg cannot reach lifts in place (that is take-off); only a
+            # horizontal miss means the lock itself is out of reach.
+            bad = contacts & (np.linalg.norm(feet_miss, axis=-1) > tolerance)
+            if not bad.any():
+                break
+            locks = locks + run_mean(feet_miss, labels, bad.astype(float))
+            targets = lock_stance(raw, contacts, locks, robot.foot_radius)
+    # Last resort: contact frames that still cannot hold their lock (a leg crossing under a
+    # turning trunk, beyond the hip-roll bound) become swing frames, lifted to the swing
+    # clearance, so the foot steps instead of skating.
+    unheld = contacts & (np.linalg.norm(_miss(robot, pos, rot, joints, locks), axis=-1) > hold)
+    if unheld.any():
+        contacts = contacts & ~unheld
+        targets = lock_stance(raw, contacts, locks, robot.foot_radius)
+        weights = np.where(contacts[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
+        feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
+        joints = bounded_leg_ik(robot, feet_base, weights, rot)
+    return targets, pos, rot, joints, contacts
+
+
+def _miss(robot, pos, rot, joints, locks) -> np.ndarray:
+    """Horizontal foot-to-lock offsets (T, 4, 2) of a pose."""
+    return forward_kinematics(robot, pos, matrix_to_quat(rot), joints).feet[..., :2] - locks
+
+
+def _root_frame(
+    hips: np.ndarray, half_length: float, floor_front: np.ndarray, floor_rear: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Trunk position (T, 3) and rotation (T, 3, 3) from source hips, with hip floors."""
+    front = hips[:, :2].mean(axis=1)
+    rear = hips[:, 2:].mean(axis=1)
+    centre = hips.mean(axis=1)
+    forward = _unit(front - rear)
+    z_front = smooth_max(centre[:, 2] + half_length * forward[:, 2], floor_front)
+    z_rear = smooth_max(centre[:, 2] - half_length * forward[:, 2], floor_rear)
+    # Pivot the trunk so the A1's hip pairs sit at the floored heights; heading is kept.
+    pitch_sin = np.clip((z_front - z_rear) / (2.0 * half_length), -0.95, 0.95)
+    horizontal = _unit(forward[:, :2]) * np.sqrt(1.0 - pitch_sin**2)[:, None]
+    x_axis = np.concatenate([horizontal, pitch_sin[:, None]], axis=1)
+    left = 0.5 * ((hips[:, 1] - hips[:, 0]) + (hips[:, 3] - hips[:, 2]))
+    y_axis = _unit(left - np.sum(left * x_axis, axis=1, keepdims=True) * x_axis)
+    z_axis = np.cross(x_axis, y_axis)
+    rot = np.stack([x_axis, y_axis, z_axis], axis=-1)
+    pos = centre.copy()
+    pos[:, 2] = 0.5 * (z_front + z_rear)
+    return pos, rot
+
+
+def _canonical(hips: np.ndarray, toes: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Move the first hip centroid to x = y = 0 and turn the first heading to +x."""
+    forward = hips[0, :2].mean(axis=0) - hips[0, 2:].mean(axis=0)
+    yaw = float(np.arctan2(forward[1], forward[0]))
+    offset = hips[0].mean(axis=0) * np.array([1.0, 1.0, 0.0])
+    c, s = math.cos(-yaw), math.sin(-yaw)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    moved = [(points - offset) @ turn.T for points in (hips, toes)]
+    return moved[0], moved[1], {"yaw": yaw, "offset_xy": offset[:2].tolist()}
+
+
+def _knee_and_depth(
+    robot: RobotDescription, pos: np.ndarray, quat: np.ndarray, joints: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Knee heights (T, 4) and the per-frame deepest penetration (T,) of feet/knees/trunk."""
+    kin = forward_kinematics(robot, pos, quat, joints)
+    knees = kin.joint_pos_world[:, :, 2, 2]
+    corners = trunk_corners(kin, pos)
+    depth = np.concatenate(
+        [robot.foot_radius - kin.feet[..., 2], -knees, -corners[..., 2]], axis=1
+    ).max(axis=1)
+    return knees, depth
+
+
+def retarget_keypoints(
+    keypoints: Keypoints,
+    name: str,
+    motion_type: str = "imported",
+    config: RetargetConfig | None = None,
+    info: dict[str, Any] | None = None,
+) -> RetargetResult:
+    """Retarget source ``keypoints`` onto the A1 (see the module docstring for the steps)."""
+    cfg = config or RetargetConfig()
+    robot = load_robot()
+    fps = cfg.fps
+    hips = resample(keypoints.hips, keypoints.fps, fps) * cfg.scale
+    toes = resample(keypoints.toes, keypoints.fps, fps) * cfg.scale
+    hips, toes, transform = _canonical(hips, toes)
+    hips = gaussian_lowpass(hips, fps, cfg.cutoff_hz)
+    toes = gaussian_lowpass(toes, fps, cfg.cutoff_hz)
+    frames = len(hips)
+    radius = robot.foot_radius
+
+    hip_origin = robot.joint_origin[:, 0]  # (4, 3) A1 hip joints in the trunk frame
+    half_length = float(np.abs(hip_origin[:, 0]).mean())
+    thigh_side = robot.joint_origin[:, 1, 1]  # signed hip-to-thigh offsets (-y right)
+    lateral = np.sign(thigh_side) * (
+        np.abs(thigh_side) if cfg.lateral_offset is None else cfg.lateral_offset
+    )
+
+    # Foot heights above each foot's own resting height, and contact phases.
+    ground = np.percentile(toes[..., 2], cfg.ground_percentile, axis=0)
+    height = toes[..., 2] - ground
+    speed = np.linalg.norm(np.gradient(toes[..., :2], 1.0 / fps, axis=0), axis=-1)
+    contacts = (height < cfg.contact_height) & (speed < cfg.contact_speed)
+    contacts = clean_phases(contacts, cfg.min_phase_frames)
+    floor_height = (
+        cfg.sit_min_hip_height if motion_type in SIT_MOTION_TYPES else (cfg.min_hip_height)
+    )
+    floors = np.full((frames, 2), floor_height)  # front pair, rear pair
+
+    labels = run_labels(contacts)
+    for _ in range(cfg.knee_iterations + 1):
+        pos, rot = _root_frame(hips, half_length, floors[:, 0], floors[:, 1])
+        quat = matrix_to_quat(rot)
+        heading = _unit(rot[:, :2, 0])
+        side = np.stack([-heading[:, 1], heading[:, 0], np.zeros(frames)], axis=1)
+        a1_hips = pos[:, None, :] + np.einsum("nij,lj->nli", rot, hip_origin)
+        raw = a1_hips + (toes - hips) + side[:, None, :] * lateral[None, :, None]
+        raw[..., 2] = radius + np.maximum(height, cfg.swing_clearance)
+        raw = _project_reachable(robot, raw, contacts, pos, rot, quat, cfg.swing_clearance)
+        targets, pos, rot, joints, held = _reachable_locks(
+            robot, raw, contacts, labels, pos, rot, fps, cfg.trunk_cutoff_hz
+        )
+        quat = matrix_to_quat(rot)
+        knees, _ = _knee_and_depth(robot, pos, quat, joints)
+        deficit = cfg.knee_clearance - knees  # (T, 4)
+        pair_deficit = np.stack([deficit[:, :2].max(1), deficit[:, 2:].max(1)], axis=1)
+        if pair_deficit.max() <= 1e-4:
+            break
+        floors = floors + cover(pair_deficit, fps) + 1e-3
+
+    # Whatever still reaches below the ground (a clipped joint, a steep trunk) lifts the root.
+    _, depth = _knee_and_depth(robot, pos, quat, joints)
+    pos = pos.copy()
+    pos[:, 2] += cover(depth, fps)
+
+    clip_info = dict(info or {})
+    clip_info.update(
+        {
+            "retarget": {k: getattr(cfg, k) for k in (f.name for f in fields(cfg))},
+            "source_transform": transform,
+            "source_fps": keypoints.fps,
+            "unheld_contact_frames": int((contacts & ~held).sum()),
+        }
+    )
+    clip = MotionClip(name, motion_type, fps, pos, quat, joints, clip_info, keypoints.source)
+    return RetargetResult(
+        clip,
+        hips,
+        toes,
+        targets,
+        held,
+        {"floors": floors, "unheld_contact_frames": clip_info["unheld_contact_frames"]},
+    )

@@ -1,0 +1,114 @@
+"""Batched forward kinematics of the A1 in numpy, from the URDF parameters.
+
+One implementation serves the reference clips (derived CoM / feet per frame), the motion
+generator and every simulator backend (observations and rewards are computed from the
+generalized state), so the task sees the same quantities whichever engine produced the state.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadmimic.assets.robot.a1 import NOMINAL_POSE, TRUNK_CORNERS
+from quadmimic.assets.robot.model import RobotDescription, load_robot
+from quadmimic.assets.robot.rotations import cross, quat_to_matrix, skew
+
+IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+@dataclass(frozen=True, eq=False)
+class Kinematics:
+    """FK results for a batch of N states."""
+
+    base_rot: np.ndarray  # (N, 3, 3)
+    com: np.ndarray  # (N, 3) whole-robot centre of mass, world frame
+    feet: np.ndarray  # (N, 4, 3) foot sphere centres, world frame
+    joint_pos_world: np.ndarray  # (N, 4, 3, 3) joint origins
+    joint_axis_world: np.ndarray  # (N, 4, 3, 3)
+    link_com_world: np.ndarray  # (N, 4, 3, 3)
+
+
+@functools.lru_cache(maxsize=8)
+def _axis_tables(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
+    skew_axis = skew(robot.joint_axis)
+    return skew_axis, skew_axis @ skew_axis
+
+
+def _rotations(k: np.ndarray, k_sq: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues with precomputed K and K²: (4, 3, 3) each, angle (N, 4) -> (N, 4, 3, 3)."""
+    s = np.sin(angle)[..., None, None]
+    c = np.cos(angle)[..., None, None]
+    return np.eye(3) + s * k + (1.0 - c) * k_sq
+
+
+def forward_kinematics(
+    robot: RobotDescription, base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray
+) -> Kinematics:
+    """FK of N states: base position (N, 3), quaternion wxyz (N, 4), joint angles (N, 12)."""
+    n = base_pos.shape[0]
+    base_rot = quat_to_matrix(base_quat)
+    q = joint_pos.reshape(n, 4, 3)
+    parent_rot = np.broadcast_to(base_rot[:, None], (n, 4, 3, 3))
+    parent_pos = np.broadcast_to(base_pos[:, None], (n, 4, 3))
+    joint_world = np.empty((n, 4, 3, 3))
+    axis_world = np.empty((n, 4, 3, 3))
+    com_world = np.empty((n, 4, 3, 3))
+    axis_k, axis_k_sq = _axis_tables(robot)
+    for level in range(3):
+        pos = parent_pos + np.einsum("nlij,lj->nli", parent_rot, robot.joint_origin[:, level])
+        frame = parent_rot @ robot.joint_frame[None, :, level]
+        rot = frame @ _rotations(axis_k[:, level], axis_k_sq[:, level], q[:, :, level])
+        joint_world[:, :, level] = pos
+        axis_world[:, :, level] = np.einsum("nlij,lj->nli", frame, robot.joint_axis[:, level])
+        com_world[:, :, level] = pos + np.einsum("nlij,lj->nli", rot, robot.link_com[:, level])
+        parent_rot, parent_pos = rot, pos
+    feet = parent_pos + np.einsum("nlij,lj->nli", parent_rot, robot.foot_offset)
+    trunk_com = base_pos + base_rot @ robot.trunk_com
+    com = (
+        robot.trunk_mass * trunk_com + np.einsum("lk,nlki->ni", robot.link_mass, com_world)
+    ) / robot.total_mass
+    return Kinematics(base_rot, com, feet, joint_world, axis_world, com_world)
+
+
+def com_velocity(
+    robot: RobotDescription,
+    kin: Kinematics,
+    base_pos: np.ndarray,
+    base_lin_vel: np.ndarray,
+    base_ang_vel: np.ndarray,
+    joint_vel: np.ndarray,
+) -> np.ndarray:
+    """World-frame CoM velocity from the base twist (world frame) and joint velocities.
+
+    Each joint k of a leg moves the mass below it: its contribution is
+    qd_k * a_k x (sum_{i>=k} m_i c_i - (sum_{i>=k} m_i) o_k), summed and divided by the mass.
+    """
+    n = base_pos.shape[0]
+    masses = robot.link_mass[None, :, :, None]
+    weighted = masses * kin.link_com_world
+    below_moment = np.flip(np.cumsum(np.flip(weighted, 2), 2), 2)
+    below_mass = np.flip(np.cumsum(np.flip(masses, 2), 2), 2)
+    lever = below_moment - below_mass * kin.joint_pos_world
+    joint_term = cross(kin.joint_axis_world, lever) * joint_vel.reshape(n, 4, 3, 1)
+    return (
+        base_lin_vel
+        + cross(base_ang_vel, kin.com - base_pos)
+        + joint_term.sum(axis=(1, 2)) / robot.total_mass
+    )
+
+
+def trunk_corners(kin: Kinematics, base_pos: np.ndarray) -> np.ndarray:
+    """World positions (N, 8, 3) of the corners of the trunk's collision box."""
+    return base_pos[:, None, :] + np.einsum("nij,kj->nki", kin.base_rot, TRUNK_CORNERS)
+
+
+def standing_height(
+    robot: RobotDescription | None = None, joint_pos: np.ndarray = NOMINAL_POSE
+) -> float:
+    """Base height at which the feet of ``joint_pos`` rest on the ground, level trunk."""
+    robot = robot or load_robot()
+    kin = forward_kinematics(robot, np.zeros((1, 3)), IDENTITY_QUAT[None], joint_pos[None])
+    return float(robot.foot_radius - kin.feet[0, :, 2].min())

@@ -1,0 +1,88 @@
+"""Where quadmimic keeps its data, and how every file in it is written and locked.
+
+``QUADMIMIC_HOME`` is the one data directory (motion datasets, runs, studies); it defaults to
+``~/.quadmimic``. Every writer goes through :func:`write_atomic` (or :func:`atomic_target`
+for libraries that write a file themselves): the data goes to a temporary file beside the
+target, named with the writer's pid so two processes never share one, is flushed to disk and
+renamed over the target. A reader therefore sees the old file or the new one, never half of
+one, and a killed writer leaves only a ``.NAME.tmpPID`` file behind. :func:`file_lock`
+serialises whole jobs (a dataset build, a run directory, a queue claim).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+HOME_ENV = "QUADMIMIC_HOME"
+
+
+def data_home() -> Path:
+    """The data directory (``$QUADMIMIC_HOME``, default ``~/.quadmimic``); created on demand."""
+    home = Path(os.environ.get(HOME_ENV) or Path.home() / ".quadmimic").expanduser()
+    home.mkdir(parents=True, exist_ok=True)
+    return home
+
+
+def motions_dir() -> Path:
+    path = data_home() / "motions"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def runs_dir() -> Path:
+    path = data_home() / "runs"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def temporary_name(path: Path) -> Path:
+    """The temporary file of ``path`` for this process: ``.NAME.tmpPID`` beside it."""
+    return path.with_name(f".{path.name}.tmp{os.getpid()}")
+
+
+@contextlib.contextmanager
+def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
+    """A temporary path to write ``path``'s new contents to; renamed into place on success.
+
+    On an exception the temporary file is removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = temporary_name(path)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_atomic(path: str | os.PathLike, data: str | bytes) -> Path:
+    """Write ``data`` (text is UTF-8) to ``path`` atomically and durably; returns the path."""
+    path = Path(path)
+    with atomic_target(path) as tmp, open(tmp, "wb") as f:
+        f.write(data.encode() if isinstance(data, str) else data)
+    return path
+
+
+@contextlib.contextmanager
+def file_lock(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (created if needed) for the ``with`` block.
+
+    One process at a time per dataset build, run directory or queue claim: others wait, then
+    find the work done. A lock held by a killed process is released by the kernel.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

@@ -1,0 +1,84 @@
+"""The states the task passes around: simulated robots and reference motions.
+
+Neutral ground between the backends (which produce :class:`SimState`) and the motion
+library (which answers queries with :class:`MotionState`); neither imports the other.
+Quaternions are wxyz; both base velocities are world-frame (the base angular velocity in the
+body frame, what a gyro reads, is ``R.T @ base_ang_vel``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+# Layout of one env's row in a packed state (N, STATE_SIZE): the fields of SimState in order.
+STATE_FIELDS = (
+    ("base_pos", 3),
+    ("base_quat", 4),
+    ("joint_pos", 12),
+    ("base_lin_vel", 3),
+    ("base_ang_vel", 3),
+    ("joint_vel", 12),
+)
+STATE_SLICES: dict[str, slice] = {}
+_start = 0
+for _name, _size in STATE_FIELDS:
+    STATE_SLICES[_name] = slice(_start, _start + _size)
+    _start += _size
+STATE_SIZE = _start
+del _start, _name, _size
+
+
+class _Batch:
+    """A dataclass of arrays whose first axis is the batch."""
+
+    def take(self, rows: Any):
+        """The same state for the given rows (indices, a mask or a slice)."""
+        cls = type(self)
+        return cls(*(getattr(self, f.name)[rows] for f in dataclasses.fields(self)))
+
+
+@dataclass
+class SimState(_Batch):
+    """Generalized state of N robots; the schema the reference clips also use."""
+
+    base_pos: np.ndarray  # (N, 3)
+    base_quat: np.ndarray  # (N, 4)
+    joint_pos: np.ndarray  # (N, 12)
+    base_lin_vel: np.ndarray  # (N, 3)
+    base_ang_vel: np.ndarray  # (N, 3)
+    joint_vel: np.ndarray  # (N, 12)
+
+
+@dataclass(frozen=True, eq=False)
+class MotionState(_Batch):
+    """Reference state of B queries: the SimState fields plus FK-derived quantities."""
+
+    base_pos: np.ndarray  # (B, 3)
+    base_quat: np.ndarray  # (B, 4) wxyz
+    joint_pos: np.ndarray  # (B, 12)
+    base_lin_vel: np.ndarray  # (B, 3) world
+    base_ang_vel: np.ndarray  # (B, 3) world
+    joint_vel: np.ndarray  # (B, 12)
+    base_rot: np.ndarray  # (B, 3, 3)
+    com: np.ndarray  # (B, 3)
+    feet: np.ndarray  # (B, 4, 3)
+
+    def sim_state(self) -> SimState:
+        """The reference as a simulator state (to start an episode on it)."""
+        return SimState(*(getattr(self, name) for name, _ in STATE_FIELDS))
+
+
+def pack_state(state: SimState) -> np.ndarray:
+    """(N, STATE_SIZE) float64 rows of a SimState, fields in STATE_FIELDS order."""
+    return np.concatenate(
+        [np.asarray(getattr(state, name), dtype=np.float64) for name, _ in STATE_FIELDS], axis=1
+    )
+
+
+def unpack_state(rows: np.ndarray) -> SimState:
+    """A SimState with copies of the fields of (N, STATE_SIZE) rows."""
+    return SimState(*(rows[:, STATE_SLICES[name]].copy() for name, _ in STATE_FIELDS))

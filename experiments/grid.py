@@ -1,0 +1,192 @@
+"""``bench run`` and ``bench worker``: an experiment's grid of cells, worked off in the queue.
+
+A grid is one study in the job queue (:mod:`quadmimic.experiments.queue`); each cell (one
+training run and its evaluations, :mod:`quadmimic.experiments.cells`) is a trial, enqueued
+longest first. With ``workers=1`` the cells run in this process; with more, that many
+``bench worker`` processes share the grid through the storage (the same way workers on
+other machines do); ``workers=0`` only registers the grid for workers started elsewhere.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import optuna
+from optuna.trial import TrialState
+
+from quadmimic.agents.run_dir import RunDirectory
+from quadmimic.assets.storage import runs_dir
+from quadmimic.experiments.catalog import preset
+from quadmimic.experiments.cells import Cell, expand, run_cell
+from quadmimic.experiments.queue import (
+    DEFAULT_HEARTBEAT_S,
+    WAIT,
+    Log,
+    claim,
+    main_log,
+    open_storage,
+    spawn_workers,
+    state_counts,
+    work,
+)
+
+CELL_ATTR = "cell"
+KEY_ATTR = "cell_key"
+
+# Training time per env step relative to MuJoCo (README, "What the nightly preset shows"):
+# only the order of the queue depends on it.
+BACKEND_COST = {"mujoco": 1.0, "pybullet": 3.4}
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """What ``bench run EXPERIMENT`` was asked."""
+
+    experiment: str
+    preset: str = "smoke"
+    seeds: int | None = None
+    backend: str = "mujoco"
+    workers: int = 1
+    storage: str | None = None
+    frictions: tuple[float, ...] | None = None
+    heartbeat_s: int = DEFAULT_HEARTBEAT_S
+
+    def worker_args(self) -> list[str]:
+        args = [self.experiment, "--preset", self.preset, "--backend", self.backend]
+        if self.seeds:
+            args += ["--seeds", str(self.seeds)]
+        if self.storage:
+            args += ["--storage", self.storage]
+        if self.frictions:
+            args += ["--frictions", ",".join(f"{f:g}" for f in self.frictions)]
+        return [*args, "--heartbeat", str(self.heartbeat_s)]
+
+
+def grid_name(experiment: str, preset: str, seeds: int, backend: str, frictions=None) -> str:
+    name = f"quadmimic/{experiment}/{preset}/seeds{seeds}/{backend}"
+    return name + (f"/mu{'_'.join(f'{f:g}' for f in frictions)}" if frictions else "")
+
+
+def expected_cost(cell: Cell) -> float:
+    """A cell's training time in MuJoCo env steps (its evaluations are not counted)."""
+    return cell.config.total_steps * BACKEND_COST.get(cell.config.backend, 1.0)
+
+
+def create_grid(storage, name: str, cells: Iterable[Cell]) -> optuna.Study:
+    """The study ``name`` with one waiting trial per cell not already waiting, running or done.
+
+    Workers claim waiting trials in order, so cells are enqueued longest first: a long cell
+    claimed last runs alone while the other workers sit idle. Equal costs keep the
+    experiments' order.
+    """
+    study = optuna.create_study(
+        study_name=name, storage=storage, load_if_exists=True, direction="maximize"
+    )
+    live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
+    present = {t.user_attrs.get(KEY_ATTR) for t in study.get_trials(deepcopy=False, states=live)}
+    for cell in sorted(cells, key=expected_cost, reverse=True):
+        if cell.key not in present:
+            study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
+    return study
+
+
+def grid_state(study: optuna.Study) -> dict[str, int]:
+    """Trials per state, and cells (distinct keys) done."""
+    trials = study.get_trials(deepcopy=False)
+    counts = state_counts(trials)
+    counts["cells_done"] = len(
+        {t.user_attrs.get(KEY_ATTR) for t in trials if t.state == TrialState.COMPLETE}
+    )
+    counts["cells"] = len({t.user_attrs.get(KEY_ATTR) for t in trials})
+    return counts
+
+
+class CellJobs:
+    """The grid's jobs for :func:`~quadmimic.experiments.queue.work`: enqueued cells."""
+
+    outcomes = ("cells", "trained", "failed")
+    max_failures_in_row = None  # a failing cell is recorded; the others still run
+
+    def __init__(self, runs_root: Path, after_cell: Callable[[RunDirectory], object] | None):
+        self.runs_root, self.after_cell = runs_root, after_cell
+
+    def next_trial(self, study: optuna.Study):
+        trial = claim(study)
+        if trial is not None:
+            return trial
+        busy = study.get_trials(deepcopy=False, states=(TrialState.RUNNING,))
+        waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+        return WAIT if busy or waiting else None
+
+    def run(self, study: optuna.Study, trial: optuna.Trial, who: str, log: Log) -> dict[str, int]:
+        frozen = study._storage.get_trial(trial._trial_id)
+        cell = Cell.from_json(frozen.user_attrs[CELL_ATTR])
+        log(f"{who}: cell {cell.key} {cell.labels[0]} (trial {trial.number})")
+        began = time.perf_counter()
+        result = run_cell(cell, self.runs_root)
+        if self.after_cell is not None:
+            self.after_cell(RunDirectory(self.runs_root / cell.key))
+        trial.set_user_attr("result", json.dumps(result, default=str))
+        trial.set_user_attr("seconds", time.perf_counter() - began)
+        final = result.get("final", {})
+        clips = final.get("eval/clips") or 1
+        study.tell(trial, float(final.get("eval/survived", 0)) / clips)
+        log(
+            f"{who}: cell {cell.key} done in {time.perf_counter() - began:.0f} s "
+            f"({'trained' if result['trained'] else 'reused'}; "
+            f"{len(result['evaluated'])} evaluations)"
+        )
+        return {"cells": 1, "trained": int(result["trained"])}
+
+
+def work_grid(
+    study: optuna.Study,
+    runs_root: Path | None = None,
+    poll_s: float = 1.0,
+    log: Log = main_log,
+    after_cell: Callable[[RunDirectory], object] | None = None,
+) -> dict[str, int]:
+    """Run cells of ``study`` until no trial is waiting or running; returns counts.
+
+    ``after_cell(run)`` is called after each cell (the CLI writes its Rerun recordings).
+    """
+    return work(study, CellJobs(Path(runs_root or runs_dir()), after_cell), poll_s, log)
+
+
+def prepare(request: RunRequest) -> tuple[list[Cell], optuna.Study]:
+    """The request's cells, and its grid in the storage (created or extended)."""
+    seeds = request.seeds or preset(request.preset).seeds
+    cells = expand(request.experiment, request.preset, seeds, request.backend, request.frictions)
+    storage = open_storage(request.storage, request.heartbeat_s)
+    name = grid_name(request.experiment, request.preset, seeds, request.backend, request.frictions)
+    return cells, create_grid(storage, name, cells)
+
+
+def run(
+    request: RunRequest,
+    runs_root: Path | None = None,
+    after_cell: Callable[[RunDirectory], object] | None = None,
+) -> dict:
+    """Register the request's grid and work it off (``request.workers``, see the module)."""
+    began = time.perf_counter()
+    cells, study = prepare(request)
+    main_log(f"grid {study.study_name}: {len(cells)} cells, {request.workers} worker(s)")
+    if request.workers == 0:  # register the grid only; `bench worker` processes do the work
+        done = {"cells": 0, "trained": 0, "failed": 0}
+    elif request.workers == 1:
+        done = work_grid(study, runs_root, after_cell=after_cell)
+    else:  # the `bench worker` processes make their own calls of after_cell
+        command = ["worker", *request.worker_args()]
+        done = {"worker_exit_codes": spawn_workers(command, request.workers)}
+    return {
+        "grid": study.study_name,
+        "cells": len(cells),
+        "seconds": round(time.perf_counter() - began, 1),
+        "worked": done,
+        "trained": done.get("trained"),
+        "state": grid_state(study),
+    }

@@ -1,0 +1,210 @@
+"""The job queue on an optuna storage: grids and sweeps both run their jobs as trials.
+
+optuna gives what a home-made queue would get wrong: an atomic claim of a waiting trial
+(``WAITING → RUNNING`` in one guarded update), heartbeats, and a retry of the trials whose
+worker died (``fail_stale_trials`` + ``RetryHeartbeatStaleTrialCallback``). The default
+storage is a SQLite file in the data directory; ``--storage postgresql+psycopg://…`` lets
+workers on many machines share one queue. A study is created (with its tables) before any
+worker starts, because two processes creating a fresh SQLite schema at once race.
+
+Here: the storage (:func:`open_storage`), the claim of an enqueued trial (:func:`claim`),
+the heartbeat of a running one (:class:`Heartbeat`), trials per state
+(:func:`state_counts`), the one work loop (:func:`work`) that runs any :class:`Jobs` (a
+grid's cells, :mod:`~quadmimic.experiments.grid`; a sweep's trials,
+:mod:`~quadmimic.experiments.sweep`) and the one spawner of local worker processes
+(:func:`spawn_workers`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+import traceback
+import warnings
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Protocol
+
+import optuna
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback, fail_stale_trials
+from optuna.trial import FrozenTrial, TrialState
+
+from quadmimic.assets.storage import data_home, file_lock
+
+DEFAULT_HEARTBEAT_S = 20
+MAX_RETRIES = 3
+# User attribute of a trial a worker told FAIL without running it (a surplus or a duplicate).
+SKIPPED = "skipped"
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+# Heartbeats and their retry callback are marked experimental; they are what we rely on.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+Log = Callable[[str], None]
+
+
+def main_log(message: str) -> None:
+    """The workers' log: one line on stderr (stdout carries a command's result)."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def default_storage_url() -> str:
+    return f"sqlite:///{Path(data_home()) / 'registry.db'}"
+
+
+def open_storage(
+    url: str | None = None, heartbeat_s: int = DEFAULT_HEARTBEAT_S, grace_s: int | None = None
+) -> RDBStorage:
+    """The queue's storage; every process of one grid or sweep must use the same heartbeat."""
+    url = url or default_storage_url()
+    engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
+    return RDBStorage(
+        url,
+        engine_kwargs=engine_kwargs,
+        heartbeat_interval=heartbeat_s,
+        grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
+        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
+    )
+
+
+def claim(study: optuna.Study) -> optuna.Trial | None:
+    """Atomically take one waiting trial (the same guarded update ``Study.ask`` uses).
+
+    PostgreSQL makes the update atomic with a row lock; SQLite has no ``SELECT … FOR
+    UPDATE``, so two processes could both see a trial waiting and both take it (seen in
+    CI): on SQLite, claims are serialised by a file lock beside the database.
+    """
+    backend = getattr(study._storage, "_backend", study._storage)  # optuna wraps RDB in a cache
+    url = str(getattr(backend, "url", ""))
+    if url.startswith("sqlite:///"):
+        with file_lock(Path(url[len("sqlite:///") :] + ".claim.lock")):
+            return _claim(study)
+    return _claim(study)
+
+
+def _claim(study: optuna.Study) -> optuna.Trial | None:
+    storage = study._storage
+    for frozen in study.get_trials(deepcopy=False, states=(TrialState.WAITING,)):
+        try:
+            if storage.set_trial_state_values(frozen._trial_id, state=TrialState.RUNNING):
+                storage.record_heartbeat(frozen._trial_id)
+                return optuna.Trial(study, frozen._trial_id)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue
+    return None
+
+
+class Heartbeat:
+    """Records a trial's heartbeat every interval until stopped (a dead worker stops too)."""
+
+    def __init__(self, storage: RDBStorage, trial_id: int):
+        self.storage, self.trial_id = storage, trial_id
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+
+    def _beat(self) -> None:
+        interval = self.storage.get_heartbeat_interval() or DEFAULT_HEARTBEAT_S
+        while not self._stop.wait(interval):
+            self.storage.record_heartbeat(self.trial_id)
+
+    def __enter__(self) -> Heartbeat:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+
+def state_counts(trials: Iterable[FrozenTrial]) -> dict[str, int]:
+    """Trials per state (lower-case state names, zeros included); a FAIL trial a worker
+    skipped counts as ``skipped``, not ``fail``."""
+    counts = {state.name.lower(): 0 for state in TrialState}
+    counts[SKIPPED] = 0
+    for t in trials:
+        skipped = t.state == TrialState.FAIL and SKIPPED in t.user_attrs
+        counts[SKIPPED if skipped else t.state.name.lower()] += 1
+    return counts
+
+
+class _Wait:
+    def __repr__(self) -> str:
+        return "WAIT"
+
+
+WAIT = _Wait()  # Jobs.next_trial: nothing to take now, but other workers' trials may fail
+
+
+class Jobs(Protocol):
+    """What :func:`work` runs: which trial is next, and how to run one to its end."""
+
+    outcomes: tuple[str, ...]  # the counts work() returns, in order ("failed": by work)
+    max_failures_in_row: int | None  # re-raise after this many failing trials in a row
+
+    def next_trial(self, study: optuna.Study) -> optuna.Trial | _Wait | None:
+        """A trial to run (RUNNING, heartbeat recorded), WAIT, or None: no work is left."""
+
+    def run(self, study: optuna.Study, trial: optuna.Trial, who: str, log: Log) -> dict[str, int]:
+        """Run ``trial`` and tell the study its result; returns increments of the counts."""
+
+
+def worker_name() -> str:
+    return f"worker {socket.gethostname()}:{os.getpid()}"
+
+
+def work(study: optuna.Study, jobs: Jobs, poll_s: float = 1.0, log: Log = main_log) -> dict:
+    """Run ``jobs`` of ``study`` until none is left; returns the outcome counts.
+
+    A worker keeps polling while other workers' trials are running: if one of them dies, its
+    trial goes stale after the grace period, is marked failed and re-enqueued (optuna's retry
+    callback), and a live worker takes it and resumes its run from the last checkpoint. A
+    failing trial is told FAIL (with the error) and the worker goes on.
+    """
+    who = worker_name()
+    done = dict.fromkeys(jobs.outcomes, 0)
+    done.setdefault("failed", 0)
+    failures = 0
+    while True:
+        fail_stale_trials(study)
+        trial = jobs.next_trial(study)
+        if trial is None:
+            return done
+        if trial is WAIT:
+            time.sleep(poll_s)
+            continue
+        try:
+            with Heartbeat(study._storage, trial._trial_id):
+                outcome = jobs.run(study, trial, who, log)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            # Another worker saw no heartbeat for the grace period and failed (and
+            # re-enqueued) this trial; the retry reuses the run this worker trained.
+            log(f"{who}: trial {trial.number} was failed as stale meanwhile; retried")
+            continue
+        except Exception as exc:  # one failing trial must not take the worker down
+            with contextlib.suppress(optuna.exceptions.UpdateFinishedTrialError):
+                trial.set_user_attr("error", f"{type(exc).__name__}: {exc}")
+                trial.set_user_attr("traceback", traceback.format_exc()[-4000:])
+                study.tell(trial, state=TrialState.FAIL)
+            done["failed"] += 1
+            failures += 1
+            log(f"{who}: trial {trial.number} failed: {type(exc).__name__}: {exc}")
+            if jobs.max_failures_in_row and failures >= jobs.max_failures_in_row:
+                raise
+            continue
+        failures = 0
+        for key, count in outcome.items():
+            done[key] += count
+
+
+def spawn_workers(command: list[str], count: int, quiet: bool = False) -> list[int]:
+    """Run ``count`` local worker processes ``bench COMMAND…`` (the command a user runs on
+    another machine) to their end; their exit codes. ``quiet`` drops their stdout."""
+    argv = [sys.executable, "-m", "quadmimic.benchmark.cli", *command]
+    stdout = subprocess.DEVNULL if quiet else None
+    procs = [subprocess.Popen(argv, stdout=stdout) for _ in range(count)]
+    return [p.wait() for p in procs]

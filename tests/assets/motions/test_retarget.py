@@ -1,0 +1,296 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadmimic.assets.motions.builtin import trot_clip
+from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.motions.importers import (
+    import_motion,
+    laikago_config,
+    read_dog_keypoints,
+    read_motion_imitation,
+    read_trim_points,
+)
+from quadmimic.assets.motions.quality import check_clip, quality_table
+from quadmimic.assets.motions.retarget import (
+    Keypoints,
+    RetargetConfig,
+    gaussian_lowpass,
+    retarget_keypoints,
+)
+from quadmimic.assets.motions.retarget_ik import bounded_leg_ik
+from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER
+from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.assets.robot.model import load_robot
+
+DOG = ("dog_pace", "dog_trot", "dog_walk00", "dog_walk03", "dog_run00", "dog_turn00")
+LAIKAGO = ("dog_pace", "dog_trot", "dog_spin", "hopturn")
+SOURCES = [("dog-keypoints", name) for name in DOG] + [
+    ("motion-imitation", name) for name in LAIKAGO
+]
+
+
+def _path(shared: Path, fmt: str, name: str) -> Path:
+    if fmt == "dog-keypoints":
+        return shared / "dog_keypoints" / f"{name}_joint_pos.txt"
+    return shared / "laikago_clips" / f"{name}.txt"
+
+
+@pytest.fixture(scope="module")
+def imported(shared_motions) -> dict:
+    """Every shared file, imported once: (format, name) -> clip."""
+    out = {}
+    for fmt, name in SOURCES:
+        robot = "laikago" if fmt == "motion-imitation" else None
+        out[fmt, name] = import_motion(_path(shared_motions, fmt, name), fmt, robot=robot)
+    return out
+
+
+def test_every_shared_clip_imports_and_passes_the_quality_checks(imported):
+    results = [check_clip(clip) for clip in imported.values()]
+    assert all(r.passed for r in results), quality_table(results)
+    for (fmt, name), clip in imported.items():
+        assert clip.name == name and clip.motion_type == "imported" and clip.fps == 60.0
+        assert clip.info["source_format"] == fmt
+        # Canonical start: at the origin, heading +x.
+        np.testing.assert_allclose(clip.root_pos[0, :2], 0.0, atol=0.02)
+        heading = forward_kinematics(
+            load_robot(), clip.root_pos[:1], clip.root_quat[:1], clip.joint_pos[:1]
+        ).base_rot[0, :2, 0]
+        assert heading[0] > 0.95 * np.linalg.norm(heading)
+
+
+def test_clip_lengths_follow_the_source(imported, shared_motions):
+    # The dog captures are 60 Hz already; hopturn is 24 Hz and is resampled to 60 Hz.
+    rows = (shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt").read_text()
+    assert imported["dog-keypoints", "dog_walk00"].num_frames == len(rows.splitlines())
+    frames = len(
+        json.loads((shared_motions / "laikago_clips" / "hopturn.txt").read_text())["Frames"]
+    )
+    assert imported["motion-imitation", "hopturn"].num_frames == (frames - 1) * 60 // 24 + 1
+
+
+def test_trimmed_sessions_pass_too(shared_motions):
+    walk = shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt"
+    turn = shared_motions / "dog_keypoints" / "dog_turn00_joint_pos.txt"
+    assert read_trim_points(walk) == (90, None)
+    assert read_trim_points(turn) == (326, 747)
+    assert read_trim_points(shared_motions / "dog_keypoints" / "dog_pace_joint_pos.txt") == (
+        0,
+        None,
+    )
+    clip = import_motion(turn, "dog-keypoints", trim="auto")
+    assert clip.num_frames == 747 - 326 and clip.info["source_frames"] == [326, 747]
+    assert check_clip(clip).passed, check_clip(clip).failures
+    assert import_motion(walk, "dog-keypoints", trim=(100, 130)).num_frames == 30
+    with pytest.raises(ClipFormatError, match="outside its 593 frames"):
+        import_motion(walk, "dog-keypoints", trim=(500, 900))
+
+
+@pytest.mark.parametrize(
+    ("fmt", "name"), [("dog-keypoints", "dog_walk03"), ("motion-imitation", "dog_spin")]
+)
+def test_ik_follows_its_targets_and_the_root_follows_the_hips(shared_motions, fmt, name):
+    """Where reachable the pose meets the foot targets; the trunk sits on the source hips.
+
+    Tolerances: feet within 1 mm of their IK targets at the median frame and 5 mm at the
+    95th percentile (the rest are targets outside the A1's bounded workspace); the trunk
+    origin on the scaled hip centroid within 1 mm at the median frame, 8 cm at worst (the
+    whole-body IK shifts the trunk where a stance foot would be out of reach).
+    """
+    path = _path(shared_motions, fmt, name)
+    if fmt == "dog-keypoints":
+        keypoints, config = read_dog_keypoints(path), None
+    else:
+        keypoints, config = read_motion_imitation(path)[0], laikago_config()
+    result = retarget_keypoints(keypoints, name, config=config)
+    clip = result.clip
+    kin = forward_kinematics(load_robot(), clip.root_pos, clip.root_quat, clip.joint_pos)
+    miss = np.linalg.norm(kin.feet - result.foot_targets, axis=-1)
+    assert np.median(miss) < 1e-3 and np.percentile(miss, 95) < 5e-3
+    root = np.linalg.norm(clip.root_pos[:, :2] - result.hips.mean(axis=1)[:, :2], axis=-1)
+    assert np.median(root) < 1e-3 and root.max() < 0.08
+    # Stance feet sit on the ground and do not move.
+    stance = result.contacts[1:] & result.contacts[:-1]
+    step = np.linalg.norm(np.diff(kin.feet[..., :2], axis=0), axis=-1)
+    assert stance.mean() > 0.4 and step[stance].max() * clip.fps < 0.1
+
+
+def test_dog_keypoint_legs_land_on_their_own_sides(shared_motions):
+    keypoints = read_dog_keypoints(shared_motions / "dog_keypoints" / "dog_trot_joint_pos.txt")
+    result = retarget_keypoints(keypoints, "dog_trot")
+    # Canonical frame: heading +x, so the right legs (FR, RR) have the smaller y.
+    assert (result.hips[:, 0, 1] < result.hips[:, 1, 1]).all()
+    assert (result.hips[:, 2, 1] < result.hips[:, 3, 1]).all()
+    assert (result.hips[:, :2, 0] > result.hips[:, 2:, 0]).all()  # front ahead of rear
+
+
+def test_round_trip_of_an_a1_trot_reproduces_it():
+    """A1 hips and feet of a planted-feet trot, fed back as keypoints (scale 1, no lateral
+    offset): root within 1 mm, joints within 0.01 rad, feet within 2 mm."""
+    robot = load_robot()
+    source = trot_clip(speed=0.5, duration=2.0)
+    kin = forward_kinematics(robot, source.root_pos, source.root_quat, source.joint_pos)
+    keypoints = Keypoints(hips=kin.joint_pos_world[:, :, 0], toes=kin.feet, fps=source.fps)
+    config = RetargetConfig(scale=1.0, lateral_offset=0.0, cutoff_hz=20.0)
+    clip = retarget_keypoints(keypoints, "round_trip", config=config).clip
+    np.testing.assert_allclose(clip.root_pos, source.root_pos, atol=1e-3)
+    np.testing.assert_allclose(clip.joint_pos, source.joint_pos, atol=0.01)
+    again = forward_kinematics(robot, clip.root_pos, clip.root_quat, clip.joint_pos)
+    assert np.abs(again.feet - kin.feet).max() < 2e-3
+
+
+def _sitting_keypoints(frames: int = 150, fps: float = 60.0) -> Keypoints:
+    """A dog-like sit: rear hips sink from 0.30 m to 0.03 m, rear paws slide forward."""
+    t = np.clip(np.arange(frames) / fps, 0.0, 1.0)
+    s = t * t * (3.0 - 2.0 * t)
+    x = np.array([0.183, 0.183, -0.183, -0.183])
+    y = np.array([-0.047, 0.047, -0.047, 0.047])
+    hips = np.zeros((frames, 4, 3))
+    hips[..., 0], hips[..., 1] = x, y
+    hips[:, :2, 2] = 0.30
+    hips[:, 2:, 2] = (0.30 - 0.27 * s)[:, None]
+    toes = hips.copy()
+    toes[..., 2] = 0.02
+    toes[:, 2:, 0] += (0.12 * s)[:, None]
+    return Keypoints(hips, toes, fps)
+
+
+@pytest.mark.parametrize("motion_type", ["sit", "imported"])
+def test_sitting_keeps_knees_and_trunk_above_the_ground(motion_type):
+    result = retarget_keypoints(_sitting_keypoints(), "sit", motion_type, RetargetConfig(scale=1))
+    clip = result.clip
+    quality = check_clip(clip)
+    assert quality.passed, quality.failures
+    kin = forward_kinematics(load_robot(), clip.root_pos, clip.root_quat, clip.joint_pos)
+    assert kin.joint_pos_world[:, :, 2, 2].min() > 0.015  # knees
+    rear_hips = kin.joint_pos_world[-1, 2:, 0, 2]
+    front_hips = kin.joint_pos_world[-1, :2, 0, 2]
+    # Still a sit: the rear is well below the front (nose up), but not on the ground.
+    assert (rear_hips > 0.15).all() and (front_hips - rear_hips > 0.05).all()
+
+
+def test_gaussian_lowpass_keeps_trends_and_cuts_at_its_cutoff():
+    fps, cutoff = 60.0, 8.0
+    t = np.arange(600) / fps
+    line = 0.3 + 2.0 * t
+    np.testing.assert_allclose(gaussian_lowpass(line, fps, cutoff), line, atol=1e-9)
+    wave = np.sin(2 * np.pi * cutoff * t)
+    gain = np.abs(gaussian_lowpass(wave, fps, cutoff)[100:-100]).max()
+    assert gain == pytest.approx(2**-0.5, abs=0.02)
+    slow = np.sin(2 * np.pi * 1.0 * t)
+    assert np.abs(gaussian_lowpass(slow, fps, cutoff) - slow).max() < 0.02
+
+
+def test_bounded_leg_ik_is_exact_when_reachable_and_bounded_always():
+    robot = load_robot()
+    rng = np.random.default_rng(0)
+    joints = rng.uniform(JOINT_LOWER, JOINT_UPPER, size=(200, 12))
+    identity = np.tile([1.0, 0.0, 0.0, 0.0], (200, 1))
+    feet = forward_kinematics(robot, np.zeros((200, 3)), identity, joints).feet
+    np.testing.assert_allclose(bounded_leg_ik(robot, feet), joints, atol=1e-6)
+    far = feet * 3.0  # mostly out of reach
+    solved = bounded_leg_ik(robot, far)
+    assert (solved >= JOINT_LOWER - 1e-12).all() and (solved <= JOINT_UPPER + 1e-12).all()
+    start = bounded_leg_ik(robot, far, iterations=0)  # the joint-by-joint clamped start
+
+    def cost(q):  # the swing weighting: z counts five times
+        foot = forward_kinematics(robot, np.zeros((200, 3)), identity, q).feet
+        return np.sum((np.array([1.0, 1.0, 5.0]) * (foot - far)) ** 2, axis=-1)
+
+    # The refinement only ever improves on its start.
+    assert (cost(solved) <= cost(start) + 1e-12).all() and cost(solved).mean() < cost(start).mean()
+
+
+def test_config_and_keypoints_are_validated():
+    with pytest.raises(ValueError, match="scale"):
+        RetargetConfig(scale=0.0)
+    with pytest.raises(ValueError, match="must be a number"):
+        RetargetConfig(cutoff_hz="fast")
+    with pytest.raises(ValueError, match=r"expected \(T, 4, 3\)"):
+        Keypoints(np.zeros((5, 3, 3)), np.zeros((5, 3, 3)), 60.0)
+    with pytest.raises(ValueError, match="non-finite"):
+        Keypoints(np.full((5, 4, 3), np.nan), np.zeros((5, 4, 3)), 60.0)
+
+
+def _write(tmp_path: Path, name: str, text: str) -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _dog_line(values: int = 81, value: str = "0.1") -> str:
+    return ",\t".join([value] * values)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (f"{_dog_line()}\n{_dog_line(80)}\n", "line 2 has 80 values, expected 81"),
+        (f"{_dog_line()}\n{_dog_line(81, 'abc')}\n", "line 2: not a number"),
+        (f"{_dog_line()}\n{_dog_line(81, 'nan')}\n", "line 2 has a non-finite value"),
+        (f"{_dog_line()}\n", "needs at least 2 frames"),
+        ('{"Frames": []}', "looks like JSON"),
+    ],
+)
+def test_malformed_dog_keypoints_name_the_file_and_the_problem(tmp_path, text, message):
+    path = _write(tmp_path, "bad.txt", text)
+    with pytest.raises(ClipFormatError, match=message) as info:
+        import_motion(path, "dog-keypoints")
+    assert str(path) in str(info.value)
+
+
+_FRAME = [0.0, 0.0, 0.44, 0.5, 0.5, 0.5, 0.5] + [0.0, 0.3, -0.9] * 4
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (_dog_line(), "not a motion-imitation JSON file"),
+        (json.dumps({"FrameDuration": 0.0167}), "missing key 'Frames'"),
+        (json.dumps({"Frames": [_FRAME, _FRAME]}), "missing key 'FrameDuration'"),
+        (json.dumps({"FrameDuration": -1, "Frames": [_FRAME, _FRAME]}), "must be positive"),
+        (
+            json.dumps({"FrameDuration": 0.02, "Frames": [_FRAME, _FRAME[:18]]}),
+            "frame 1 has 18 values, expected 19",
+        ),
+        (
+            json.dumps({"FrameDuration": 0.02, "Frames": [_FRAME, [*_FRAME[:18], "x"]]}),
+            "frame 1 has a value that is not a number",
+        ),
+        (json.dumps({"FrameDuration": 0.02, "Frames": [_FRAME]}), "at least 2 frames"),
+        (json.dumps([1, 2]), "expected a JSON object"),
+    ],
+)
+def test_malformed_motion_imitation_files_name_the_file_and_the_problem(tmp_path, data, message):
+    path = _write(tmp_path, "bad.json", data)
+    with pytest.raises(ClipFormatError, match=message) as info:
+        import_motion(path, "motion-imitation", robot="laikago")
+    assert str(path) in str(info.value)
+
+
+def test_unknown_format_robot_type_and_missing_file(tmp_path):
+    path = _write(tmp_path, "clip.txt", _dog_line())
+    with pytest.raises(ClipFormatError, match="unknown format 'bvh'") as info:
+        import_motion(path, "bvh")
+    assert str(path) in str(info.value)
+    with pytest.raises(ValueError, match="unknown robot 'a1'"):
+        import_motion(path, "motion-imitation", robot="a1")
+    with pytest.raises(ValueError, match="unknown motion type"):
+        import_motion(path, "dog-keypoints", motion_type="dance")
+    with pytest.raises(ClipFormatError, match="no such file"):
+        import_motion(tmp_path / "missing.txt", "dog-keypoints")
+
+
+def test_a_tiny_valid_laikago_file_imports(tmp_path):
+    frames = [list(_FRAME) for _ in range(30)]
+    for i, frame in enumerate(frames):
+        frame[0] = 0.01 * i  # walk forward without moving the feet: they slide
+    path = _write(tmp_path, "tiny.json", json.dumps({"FrameDuration": 1 / 30, "Frames": frames}))
+    clip = import_motion(path, "motion-imitation", robot="laikago", motion_type="stand")
+    assert clip.motion_type == "stand" and clip.name == "tiny"
+    assert clip.num_frames == 59 and clip.info["source_robot"] == "laikago"
