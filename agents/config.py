@@ -5,22 +5,9 @@ PPO settings, the clip sampler and the evaluation. A run directory stores it as 
 :func:`train_config` builds one from a partial dict plus ``key=value`` overrides, so a config
 file only has to say what differs from the defaults.
 
-PPO settings: the paper fixes [256, 256] LeakyReLU networks, entropy coefficient 1e-4 and 100
-environments at 50 Hz; the others are ours. Measured on this 2-core machine (``bench perf
-learn``, README "Results"):
-- ``n_epochs`` 5 × ``batch_size`` 800 (4 minibatches of the 3,200 samples an iteration gives
-  with ``n_steps`` 32 × 100 envs): the learner costs ×6 less per env step than SB3's
-  default 10 × 64, and the 0.5 m/s trot benchmark is reached in under 1 M env steps.
-- ``learning_rate_schedule`` ``adaptive_kl`` (target KL 0.01, from 3e-4): with a constant
-  3e-4 a 60 min AMS run on the ``nightly`` clips let the KL of an update climb to 1–7 as the
-  policy's σ shrank to 0.05, and clips surviving the evaluation fell from 11/19 to 2/19.
-- ``torch_threads`` 1: with the other core busy, 2 threads made the update 2.1× slower
-  (322 vs 153 µs per env step); on an idle machine they made it 1.5× faster (51 vs 74 µs)
-  but training no faster end to end (5,435 vs 5,486 steps/s: the rollout shares the cores).
-- observations normalised by running mean and variance (SB3 ``VecNormalize``): the CoM in
-  the origin frame and joint velocities differ by orders of magnitude.
-Not tuned here (common PPO values for dense per-step imitation rewards): ``gamma`` =
-``gae_lambda`` = 0.95, ``clip_range`` 0.2, ``log_std_init`` −1 (σ ≈ 0.37 rad).
+Each field says why it has its value; what the values measured on this machine (learner
+cost per env step, time to learn the trot, the KL with a constant rate) is in README
+("Training and evaluation", "Results") and in the output of ``bench perf learn``.
 """
 
 from __future__ import annotations
@@ -50,25 +37,53 @@ from quadmimic.envs.sampling import SamplerConfig
 
 @dataclass(frozen=True)
 class PPOConfig:
+    """stable-baselines3's PPO as this suite trains it. The paper fixes the networks, the
+    entropy coefficient and 100 envs at 50 Hz; the rest are the suite's choices."""
+
     net_arch: tuple[int, ...] = (256, 256)
+    """Hidden layers of the policy and of the value network, two separate networks (paper)."""
     activation: Literal["leaky_relu", "tanh", "relu", "elu"] = "leaky_relu"
+    """Hidden-layer activation (paper: LeakyReLU)."""
     n_steps: int = 32
+    """Steps per env and iteration: 32 x 100 envs = 3,200 samples per update, so the policy
+    is updated many times per 500-step episode (GAE bootstraps across the cut)."""
     batch_size: int = 800
+    """Minibatch size: 4 minibatches per iteration. Few, large minibatches keep the learner's
+    cost per env step small beside the rollout's on a CPU (README: ``bench perf learn``)."""
     n_epochs: int = 5
-    learning_rate: float = 3e-4  # the initial rate when adaptive
-    # "adaptive_kl" (rsl_rl's rule): after each update, lr ÷ 1.5 if the KL exceeded
-    # 2 × desired_kl, × 1.5 if it stayed under desired_kl / 2, within [1e-5, 1e-2].
+    """Passes over each iteration's samples: 20 gradient steps per iteration, not SB3's
+    default 10 epochs of 64-sample minibatches, whose learner would dominate the wall time."""
+    learning_rate: float = 3e-4
+    """Adam step size, the common PPO value; with ``adaptive_kl`` the first update's rate."""
     learning_rate_schedule: Literal["constant", "adaptive_kl"] = "adaptive_kl"
+    """``adaptive_kl``: the rate follows each update's KL (rsl_rl's rule, all of it in
+    :class:`~quadmimic.agents.ppo.AdaptiveKLRate`), because with a constant rate the KL of an
+    update grows as the policy's σ shrinks late in training; ``constant``: SB3's fixed rate."""
     desired_kl: float = 0.01
+    """The KL per update that ``adaptive_kl`` steers to (rsl_rl's default)."""
     gamma: float = 0.95
+    """Discount: a horizon of about 20 control steps (0.4 s) is enough for a dense per-step
+    tracking reward. A common imitation value, not tuned here."""
     gae_lambda: float = 0.95
+    """GAE λ, the common PPO value; not tuned here."""
     clip_range: float = 0.2
+    """PPO's ratio clip, the common value; not tuned here."""
     ent_coef: float = 1e-4
+    """Entropy bonus (paper)."""
     vf_coef: float = 0.5
+    """Weight of the value loss (SB3's default; the two networks share only the optimizer)."""
     max_grad_norm: float = 1.0
+    """Gradient norm clip: bounds an update whose minibatch is dominated by a few large
+    errors (falls)."""
     log_std_init: float = -1.0
+    """Initial log σ of the Gaussian policy: σ = e⁻¹ ≈ 0.37 rad, exploration on the scale of
+    the joint ranges without saturating at their bounds. Not tuned here."""
     target_kl: float | None = None
+    """SB3's early stop of an update's epochs at this KL; None: off, ``adaptive_kl`` already
+    steers the KL through the rate."""
     normalize_observations: bool = True
+    """Normalise observations by running mean and variance (SB3 ``VecNormalize``): the CoM in
+    the origin frame and the joint velocities differ by orders of magnitude."""
 
     def __post_init__(self) -> None:
         require(
@@ -102,10 +117,18 @@ class EvalConfig:
     """
 
     interval: int = 200
-    com_threshold: float = 0.1  # m, mean CoM distance
-    orientation_threshold: float = 0.3  # rad, mean geodesic angle
-    feet_threshold: float = 0.1  # m, mean foot distance
-    max_envs: int = 128  # envs stepped at once; more clips run in waves
+    """Iterations between full-set evaluations: AMS's K (paper: 200)."""
+    com_threshold: float = 0.1
+    """Tracked: mean CoM distance under this (m), a tenth of the distance a 1 m/s clip covers
+    per second, while a policy that stays behind is off by metres."""
+    orientation_threshold: float = 0.3
+    """Tracked: mean geodesic angle of the base under this (rad, about 17°): loose for a policy
+    that follows a turn a little late, tight against one that does not turn at all."""
+    feet_threshold: float = 0.1
+    """Tracked: mean foot distance under this (m), half the stride of a 0.5 m/s trot."""
+    max_envs: int = 128
+    """Envs stepped at once; more clips run in waves. Covers the smoke and nightly sets in one
+    wave and bounds memory for the paper's 701 clips."""
 
     def __post_init__(self) -> None:
         require(self.interval >= 1, f"eval.interval must be >= 1, got {self.interval}")
@@ -119,21 +142,38 @@ class TrainConfig:
     """One training run: env, clips, backend, PPO, sampler, evaluation, budget."""
 
     env: str = "a1_imitation"
+    """A registered env (:data:`quadmimic.envs.registry.ENVIRONMENTS`): its default task is
+    where the ``task`` section starts (the ablations are envs)."""
     recipe: str = field(default="paper", metadata=NEW_SWITCH)
     """The named bundle of settings this run started from (:mod:`quadmimic.agents.recipes`):
     ``paper`` is the paper's setup; the explicit keys of a config override the recipe's."""
-    clips: str = "paper"  # a dataset name, a clip directory or file, or a built-in set
+    clips: str = "paper"
+    """The training clips, a clip set (:mod:`quadmimic.assets.motions.clipsets`): the paper's
+    701 clips by default; presets name smaller sets."""
     backend: str = "mujoco"
+    """Physics engine to train on: MuJoCo steps the whole batch in one call on a thread pool."""
     num_envs: int = 100
+    """Envs stepped together (paper: 100)."""
     iterations: int = 2000
+    """Policy iterations (each ``ppo.n_steps`` x ``num_envs`` env steps); presets set theirs."""
     seed: int = 0
+    """Seeds the envs, torch and numpy: equal configs train equal runs."""
     torch_threads: int = 1
+    """Torch threads of the learner: the rollout needs the other core (README: a second
+    thread does not speed training up end to end)."""
     checkpoint_every: int = 50
-    record_clips: tuple[str, ...] = ()  # clip names recorded to Rerun at the final evaluation
+    """Iterations between checkpoints: a killed run loses at most this many, and evaluations
+    at fractions of the budget pick the checkpoint at or before their iteration."""
+    record_clips: tuple[str, ...] = ()
+    """Clips (names or motion types) whose rollouts the final evaluation stores for Rerun."""
     task: TaskConfig = field(default_factory=TaskConfig)
+    """The task, from the env's default (:func:`train_config`)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    """The learner."""
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    """Which clip each training episode imitates (AMS by default: the paper's method)."""
     eval: EvalConfig = field(default_factory=EvalConfig)
+    """The evaluations during training, and what counts as tracked."""
 
     def __post_init__(self) -> None:
         require(
@@ -208,7 +248,7 @@ def train_config(
 
 
 def config_hash(config: TrainConfig) -> str:
-    """Content address of a config: equal configs, equal hashes (F5 reuses finished runs)."""
+    """Content address of a config: equal configs, equal hashes (grids reuse finished runs)."""
     text = json.dumps(hash_dict(config), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

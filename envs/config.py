@@ -24,14 +24,25 @@ PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """r = w1 exp(-k1 |x̄-x|²) + w2 exp(-k2 |R̄-R|²_F) + w3 exp(-k3 |ē-e|²) (paper Eq. 1)."""
+    """r = w1 exp(-k1 |x̄-x|²) + w2 exp(-k2 |R̄-R|²_F) + w3 exp(-k3 |ē-e|²) (paper Eq. 1).
+
+    Every constant is the paper's; ``bench sweep reward_weights`` searches around them.
+    """
 
     com_weight: float = 0.7
+    """w1, the CoM term's weight (paper): the largest, where the body goes is the motion."""
     orientation_weight: float = 0.5
+    """w2, the base orientation term's weight (paper)."""
     feet_weight: float = 0.15
+    """w3, the feet term's weight (paper): the smallest, feet follow the body's path."""
     com_sensitivity: float = 12.5
+    """k1 (1/m², paper): the CoM term halves at an error of about 0.24 m."""
     orientation_sensitivity: float = 20.0
+    """k2 (paper): the orientation term halves at a squared Frobenius error of about 0.035,
+    a rotation of about 7.5°."""
     feet_sensitivity: float = 40.0
+    """k3 (1/m², on the sum over the four feet; paper): the feet term halves at 0.017 m², one
+    foot 0.13 m off or all four 0.066 m."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -47,22 +58,29 @@ class RewardConfig:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Physics settings shared by every backend.
-
-    timestep 0.002 s (10 substeps per 50 Hz control step) with a 0.005 s contact time
-    constant: replaying the trot reference for 2 s, the CoM stays within 2 mm of a 0.0005 s
-    simulation and feet sink at most 2.5 mm (0.02 s, MuJoCo's default, sinks 9 mm and drifts
-    9 mm); 0.001 s (the paper's 1 kHz) is 3x closer at twice the cost. tests/envs/
-    test_timestep.py checks this, a 10 s stand and a drop.
-    """
+    """Physics settings shared by every backend (what each maps to: README, "The robot")."""
 
     timestep: float = 0.002
+    """Physics step (s), 10 substeps per control step: the coarsest step whose replay of a
+    reference stays close to a much finer one (tests/envs/test_timestep.py holds the bounds;
+    README the comparison with MuJoCo's default and the paper's 1 kHz)."""
     control_dt: float = 0.02
+    """Control period (s): the paper's 50 Hz policy. A multiple of ``timestep``."""
     friction: float = 0.8
+    """Foot-ground friction μ: the paper trains at 0.8 and evaluates robustness at 0.3 and 1.5."""
     kp: float = 50.0
+    """Position gain of every joint's PD servo (N·m/rad): the policy acts through it. The paper
+    does not give its gains; these are the suite's one actuator model for every backend."""
     kd: float = 2.0
+    """Damping of the PD servos (N·m·s/rad). Large for the light calves, hence MuJoCo's
+    ``implicitfast`` integration."""
     contact_timeconst: float = 0.005
+    """MuJoCo's contact time constant (solref, s): as stiff as stability allows (it must be
+    >= 2 x ``timestep``), so standing feet sink millimetres, not centimetres. PyBullet's
+    contact is rigid and ignores it."""
     num_threads: int = 2
+    """Threads (MuJoCo) or worker processes (PyBullet) that step the batch: one per core
+    of the 2-core machine this suite is measured on."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -129,13 +147,26 @@ class TaskConfig:
     """The motion-imitation task (paper Sec. III-B)."""
 
     reference_offsets: tuple[float, ...] = PAPER_REFERENCE_OFFSETS
+    """Times (s) around now at which the observation shows the reference: the paper's past and
+    future window, with no current frame; ``(0.0,)`` is the current-frame ablation."""
     action_mode: Literal["nominal", "reference"] = "nominal"
+    """``nominal``: actions are offsets from the fixed nominal pose (paper); ``reference``:
+    offsets from the reference's joint angles (the action-prior ablation)."""
     action_filter_window: int = 2
+    """Actions averaged over this many control steps before they become PD targets (paper:
+    2), which smooths the 50 Hz targets."""
     episode_length_s: float = 10.0
+    """Length of a training episode (s): the paper's clip length."""
     reference_state_init: bool = True
+    """Start a training episode at a random time of its clip with the reference's velocities
+    (reference state initialisation), so late parts of a clip are practised from the start;
+    False starts at t = 0, as evaluation does."""
     early_termination: bool = True
+    """End an episode at any contact but foot-ground (paper): a fall is not imitated."""
     reward: RewardConfig = field(default_factory=RewardConfig)
+    """The constants of the reward (paper Eq. 1)."""
     sim: SimConfig = field(default_factory=SimConfig)
+    """Physics settings every backend honours."""
     observation_frame: Literal["world", "heading"] = field(default="world", metadata=NEW_SWITCH)
     """``world``: positions, orientations and the CoM velocity in the origin frame (paper).
     ``heading``: robot and reference quantities relative to the robot, in the yaw frame of its
@@ -144,9 +175,11 @@ class TaskConfig:
     the clip travels, and a path walked east looks like the same path walked north. The
     body-frame reference of DeepMimic, PHC and mjlab's tracking task."""
     termination: TerminationConfig = field(default_factory=TerminationConfig, metadata=NEW_SWITCH)
+    """Tracking-error bounds that end an episode on top of the contact rule (off: the paper)."""
     start_sampling: StartSamplingConfig = field(
         default_factory=StartSamplingConfig, metadata=NEW_SWITCH
     )
+    """Where in its clip a training episode starts (uniform: the paper)."""
 
     def __post_init__(self) -> None:
         require(

@@ -44,16 +44,24 @@ BACKEND_COST = {"mujoco": 1.0, "pybullet": 3.4}
 
 @dataclass(frozen=True)
 class RunRequest:
-    """What ``bench run EXPERIMENT`` was asked."""
+    """What ``bench run EXPERIMENT`` (or ``bench worker``) was asked."""
 
     experiment: str
+    """An experiment of the catalogue, or ``all``."""
     preset: str = "smoke"
+    """The scale of the run (:data:`~quadmimic.experiments.catalog.PRESETS`)."""
     seeds: int | None = None
+    """Seeds per variant (None: the preset's)."""
     backend: str = "mujoco"
+    """The training backend of experiments that do not name their own."""
     workers: int = 1
+    """Local worker processes; 0: only register the grid (workers elsewhere do the work)."""
     storage: str | None = None
+    """The queue's storage URL (default: the SQLite file in the data directory)."""
     frictions: tuple[float, ...] | None = None
+    """Replaces the friction grid of evaluations that set explicit frictions."""
     heartbeat_s: int = DEFAULT_HEARTBEAT_S
+    """Seconds between a worker's heartbeats; every worker of a grid must use the same."""
 
     def worker_args(self) -> list[str]:
         args = [self.experiment, "--preset", self.preset, "--backend", self.backend]

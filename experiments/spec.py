@@ -33,11 +33,14 @@ def _frozen_items(mapping: Mapping[str, Any] | tuple) -> tuple[tuple[str, Any], 
 
 @dataclass(frozen=True)
 class Variant:
-    """One training setting: a name, a legend label and overrides of the baseline."""
+    """One training setting of an experiment."""
 
     name: str
+    """Short name: the report's column and the cell's label."""
     label: str
+    """Legend label of figures (the part before ``:`` names the variant in tables)."""
     overrides: tuple[tuple[str, Any], ...] = ()
+    """Dotted overrides of the baseline ``TrainConfig`` (a mapping is accepted)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "overrides", _frozen_items(self.overrides))
@@ -45,20 +48,21 @@ class Variant:
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Evaluate each cell's policy on a clip role, at frictions, on backends, at checkpoints.
-
-    ``frictions``: None is the training friction. ``backends``: ``"train"`` is the backend
-    the cell trained on; ``"all"`` every available one. ``checkpoints``: fractions of the
-    training budget (1.0 = the final policy); the nearest checkpoint at or before each is used.
-    ``record``: how many clips of the role (the first ones) to record to Rerun.
-    """
+    """Evaluate each cell's policy on a clip role, at frictions, on backends, at checkpoints."""
 
     name: str
+    """Names the evaluation's tags (``<name>-<backend>-mu<friction>-iter<checkpoint>``)."""
     clips: str = "train"
+    """The clip role (:data:`CLIP_ROLES`); the preset says which clip set plays it."""
     frictions: tuple[float | None, ...] = (None,)
+    """Ground frictions; None is the training friction."""
     backends: tuple[str, ...] = ("train",)
+    """``"train"``: the backend the cell trained on; ``"all"``: every installed one."""
     checkpoints: tuple[float, ...] = (1.0,)
+    """Fractions of the training budget (1.0: the final policy); the latest checkpoint at or
+    before each is used."""
     record: int = 0
+    """How many clips of the role (the first ones) to store rollouts of, for Rerun."""
 
     def __post_init__(self) -> None:
         require(self.record >= 0, f"evaluation {self.name}: record must be >= 0")
@@ -74,11 +78,17 @@ class Preset:
     """Budget and clip sets of a scale of run (smoke, nightly, paper)."""
 
     name: str
+    """``--preset NAME``."""
     description: str
-    clips: tuple[tuple[str, str], ...]  # role -> clip set
+    """One line for ``bench list``."""
+    clips: tuple[tuple[str, str], ...]
+    """Role -> clip set (a mapping is accepted): every role of :data:`CLIP_ROLES`."""
     iterations: int
+    """Training iterations of every cell."""
     seeds: int = 1
+    """Seeds per variant, unless ``--seeds`` says otherwise."""
     overrides: tuple[tuple[str, Any], ...] = ()
+    """Dotted overrides of every cell's config (envs, batch, evaluation interval)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "clips", _frozen_items(self.clips))
@@ -131,12 +141,19 @@ class Experiment:
     """One analysis: the variants it compares, what it evaluates and how it is reported."""
 
     name: str
+    """``bench run NAME``."""
     title: str
+    """The report section's heading."""
     paper_claim: str
+    """What the paper found, set beside what was measured here."""
     variants: tuple[Variant, ...]
+    """The training settings compared."""
     evaluations: tuple[Evaluation, ...] = ()
-    train_backends: tuple[str, ...] = ("default",)  # "default": the --backend of bench run
+    """What each variant's policy is evaluated on."""
+    train_backends: tuple[str, ...] = ("default",)
+    """Engines to train each variant on; ``"default"``: the ``--backend`` of ``bench run``."""
     report: ReportSpec = field(default_factory=ReportSpec)
+    """How the report presents it."""
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]

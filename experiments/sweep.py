@@ -72,17 +72,29 @@ class SweepRequest:
     """What ``bench sweep NAME`` was asked; None means the definition's default for the preset."""
 
     name: str = "reward_weights"
+    """The sweep definition (:data:`~quadmimic.experiments.sweep_space.SWEEPS`)."""
     preset: str = "smoke"
-    trials: int | None = None  # target of COMPLETE + PRUNED trials in the study
+    """The experiment preset whose scale (clips, envs, budget) the trials take."""
+    trials: int | None = None
+    """Target of COMPLETE + PRUNED trials in the study."""
     clips: str | None = None
-    budget: int | None = None  # training iterations per trial
+    """Clip set to train and score on."""
+    budget: int | None = None
+    """Training iterations per trial."""
     storage: str | None = None
-    workers: int = 1  # 0: create the study only (workers elsewhere add the trials)
+    """The queue's storage URL (default: the SQLite file in the data directory)."""
+    workers: int = 1
+    """Local worker processes; 0: create the study only (workers elsewhere add the trials)."""
     study: str | None = None
+    """Study name (default: from the sweep, preset, clips, budget and backend)."""
     pruner: str | None = None
+    """Pruner (:data:`~quadmimic.experiments.sweep_space.PRUNERS`)."""
     sampler: str | None = None
+    """Optuna sampler (:data:`~quadmimic.experiments.sweep_space.OPTUNA_SAMPLERS`)."""
     backend: str = "mujoco"
+    """Physics backend the trials train on."""
     heartbeat_s: int = DEFAULT_HEARTBEAT_S
+    """Seconds between a worker's heartbeats; every worker of a study must use the same."""
 
     def __post_init__(self) -> None:
         for option, value, least in (

@@ -44,14 +44,20 @@ def objective_value(tracked: float, com_error: float | None) -> float:
 
 @dataclass(frozen=True)
 class SearchParam:
-    """One searched constant: its name, the config key it sets, its range and the paper value."""
+    """One searched constant."""
 
     name: str
+    """The optuna parameter's name (``w1``)."""
     key: str
+    """The dotted config key it sets (``task.reward.com_weight``)."""
     low: float
+    """Lower end of the range; it must hold the paper's value."""
     high: float
+    """Upper end of the range."""
     log: bool
+    """Search on a log scale (sensitivities: inverse squared length scales)."""
     paper: float
+    """The paper's value: the first trial of a new study."""
 
     def __post_init__(self) -> None:
         if not (0 <= self.low < self.high) or (self.log and self.low <= 0):
@@ -65,13 +71,20 @@ class SearchParam:
 
 @dataclass(frozen=True)
 class SweepBudget:
-    """A preset's scale of sweep: trials, iterations per trial, overrides, pruner warm-up."""
+    """A preset's scale of sweep."""
 
     trials: int
+    """Target of COMPLETE + PRUNED trials."""
     iterations: int
-    overrides: tuple[tuple[str, Any], ...] = ()  # on top of the F5 preset's overrides
-    startup_trials: int = 5  # TPE's random trials and the median pruner's unpruned trials
-    warmup_iterations: int = 0  # the median pruner never prunes at or before this iteration
+    """Training iterations per trial."""
+    overrides: tuple[tuple[str, Any], ...] = ()
+    """Dotted overrides on top of the experiment preset's."""
+    startup_trials: int = 5
+    """TPE's random trials, and the median pruner's unpruned ones: both need a few complete
+    trials before their judgement means anything."""
+    warmup_iterations: int = 0
+    """The median pruner never prunes at or before this iteration: early evaluations of any
+    constants look alike."""
 
     @classmethod
     def every(cls, interval: int, trials: int, iterations: int, startup: int, warmup: int):
@@ -82,15 +95,26 @@ class SweepBudget:
 
 @dataclass(frozen=True)
 class SweepDefinition:
+    """A sweep as data: what it searches, at which budgets, with which sampler and pruner."""
+
     name: str
+    """``bench sweep NAME``."""
     title: str
+    """The report's heading."""
     params: tuple[SearchParam, ...]
-    budgets: tuple[tuple[str, SweepBudget], ...]  # F5 preset name -> budget
-    seed: int = 0  # every trial trains with this seed: equal params, equal run directory
+    """The searched constants."""
+    budgets: tuple[tuple[str, SweepBudget], ...]
+    """Experiment preset name -> the sweep's budget at that scale."""
+    seed: int = 0
+    """Every trial trains with this seed: equal params, equal run directory."""
     sampler: str = "tpe"
-    sampler_seed: int = 0  # trial n samples with seed sampler_seed + n
+    """Default optuna sampler (:data:`OPTUNA_SAMPLERS`)."""
+    sampler_seed: int = 0
+    """Trial n samples with seed ``sampler_seed + n``."""
     pruner: str = "median"
-    paper_first: bool = True  # a new study's first trial is the paper's constants
+    """Default pruner (:data:`PRUNERS`)."""
+    paper_first: bool = True
+    """A new study's first trial is the paper's constants, so the sweep has its baseline."""
 
     def budget(self, preset: str) -> SweepBudget:
         budgets = dict(self.budgets)
@@ -279,7 +303,7 @@ def make_setup(
     sampler: str | None = None,
     backend: str = "mujoco",
 ) -> SweepSetup:
-    """The base config of every trial: the F5 preset's settings with the sweep's budget on top."""
+    """The base config of every trial: the preset's settings with the sweep's budget on top."""
     from quadmimic.experiments.catalog import preset
 
     definition = sweep_definition(name)

@@ -41,22 +41,25 @@ def _finite(where: str, **values: float) -> None:
 
 @dataclass(frozen=True)
 class CommandKey:
-    """One key state, held from ``time`` (s) until the next key.
-
-    ``forward`` / ``lateral`` (m/s) are in the heading frame, ``yaw_rate`` (rad/s) is positive
-    to the left, ``height`` (m) offsets the nominal body height, ``pitch`` (rad, about +y:
-    positive is nose down) and ``roll`` (rad) tilt the trunk. ``gait`` names the footfall
-    pattern (see :data:`quadmimic.assets.motions.gaits.GAITS`); ``"stand"`` keeps every foot down.
-    """
+    """One key state, held from ``time`` until the next key."""
 
     time: float
+    """When the key is pressed (s)."""
     gait: str = "stand"
+    """The footfall pattern (:data:`quadmimic.assets.motions.gaits.GAITS`); ``"stand"`` keeps
+    every foot down."""
     forward: float = 0.0
+    """Forward speed (m/s) in the heading frame."""
     lateral: float = 0.0
+    """Sideways speed (m/s) in the heading frame, positive to the left."""
     yaw_rate: float = 0.0
+    """Turn rate (rad/s), positive to the left."""
     height: float = 0.0
+    """Offset (m) of the nominal body height."""
     pitch: float = 0.0
+    """Trunk pitch (rad, about +y: positive is nose down)."""
     roll: float = 0.0
+    """Trunk roll (rad)."""
 
     def __post_init__(self) -> None:
         _finite("CommandKey", time=self.time, **{c: getattr(self, c) for c in KEY_CHANNELS})
@@ -70,16 +73,19 @@ class CommandKey:
 
 @dataclass(frozen=True)
 class CommandEvent:
-    """A body event: ``kind`` starts at ``time``, takes ``rise`` s to reach its pose, holds it
-    ``hold`` s and takes ``rise`` s back. ``params`` are kind-specific (for sit / lie the
-    posture offsets ``height``, ``pitch``, ``roll``, ``shift``; for jump see
-    :mod:`quadmimic.assets.motions.jump`)."""
+    """A body event: it reaches its pose, holds it and goes back."""
 
     kind: str
+    """``sit``, ``lie`` or ``jump`` (:data:`EVENT_KINDS`)."""
     time: float
+    """When the event starts (s)."""
     rise: float = 1.0
+    """Seconds to reach the pose, and again to return from it."""
     hold: float = 1.0
+    """Seconds the pose is held."""
     params: dict[str, Any] = field(default_factory=dict)
+    """Kind-specific: for sit / lie the posture offsets ``height``, ``pitch``, ``roll``,
+    ``shift``; for jump see :mod:`quadmimic.assets.motions.jump`."""
 
     def __post_init__(self) -> None:
         if self.kind not in EVENT_KINDS:
@@ -102,14 +108,20 @@ class CommandEvent:
 
 @dataclass(frozen=True)
 class CommandSequence:
-    """Keys (sorted, the first at t = 0) and events of one clip of ``duration`` s at ``fps``."""
+    """The keys and events of one clip."""
 
     keys: tuple[CommandKey, ...]
+    """Key states, sorted by time, the first at t = 0."""
     duration: float
+    """Length of the clip (s)."""
     fps: float = 60.0
+    """Frame rate of the clip."""
     events: tuple[CommandEvent, ...] = ()
+    """Body events (sit, lie, jump)."""
     ramp_time: float = 0.6
+    """A key change ramps in over this (s), as a game character speeds up."""
     smooth_sigma: float = 0.08
+    """Width (s) of the Gaussian that rounds the ramps' corners."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "keys", tuple(self.keys))

@@ -71,11 +71,14 @@ class DatasetError(ValueError):
 
 @dataclass(frozen=True)
 class ClipGroup:
-    """``count`` clips of ``motion_type``, ``duration`` seconds each."""
+    """Clips of one motion type in a dataset."""
 
     motion_type: str
+    """A generated type (:data:`~quadmimic.assets.motions.generator.GENERATED_TYPES`)."""
     count: int
+    """How many clips of it."""
     duration: float = 10.0
+    """Seconds per clip: the paper's clips are 10 s."""
 
     def __post_init__(self) -> None:
         if self.motion_type not in GENERATED_TYPES:
@@ -94,10 +97,15 @@ class DatasetSpec:
     """A named, seeded list of clip groups (one group per motion type)."""
 
     name: str
+    """The dataset's name and directory under ``motions/``."""
     groups: tuple[ClipGroup, ...]
+    """Its clips, one group per motion type, in file order."""
     seed: int
+    """The seed every clip's random stream is spawned from: one seed, one dataset."""
     fps: float = 60.0
+    """Frame rate of every clip."""
     description: str = ""
+    """One line for ``bench motions list``."""
 
     def __post_init__(self) -> None:
         if not re.fullmatch(r"[a-z][a-z0-9_-]*", self.name):

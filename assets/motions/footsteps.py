@@ -132,10 +132,14 @@ class Limits:
     generated clip passes it with room to spare. Fixed here, not read from the quality module,
     so a dataset's bytes never depend on someone retuning the quality thresholds."""
 
-    joint_margin: float = 0.02  # rad inside the paper's bounds and the URDF stops
-    max_joint_speed: float = 24.0  # rad/s, under the thigh / calf motors' MOTOR_SPEED_LIMIT
-    ik_tolerance: float = 1e-6  # m: a larger FK residual means a target was out of reach
-    clearance: float = 0.01  # m: knees and trunk corners stay this far above the ground
+    joint_margin: float = 0.02
+    """rad inside the paper's bounds and the URDF stops: room for the policy's tracking."""
+    max_joint_speed: float = 24.0
+    """rad/s, under the thigh and calf motors' limit (``a1.MOTOR_SPEED_LIMIT``)."""
+    ik_tolerance: float = 1e-6
+    """m: a larger FK residual of the analytic IK means a target was out of reach."""
+    clearance: float = 0.01
+    """m: knees and trunk corners stay this far above the ground."""
 
     def __post_init__(self) -> None:
         if min(self.joint_margin, self.max_joint_speed, self.ik_tolerance, self.clearance) < 0:

@@ -27,7 +27,13 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from quadmimic.assets.motions.clip import MotionClip
-from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, LEGS
+from quadmimic.assets.robot.a1 import (
+    JOINT_LOWER,
+    JOINT_NAMES,
+    JOINT_UPPER,
+    LEGS,
+    MOTOR_SPEED_LIMIT,
+)
 from quadmimic.assets.robot.kinematics import forward_kinematics, trunk_corners
 from quadmimic.assets.robot.model import load_robot
 from quadmimic.assets.validation import require_numbers
@@ -35,25 +41,24 @@ from quadmimic.assets.validation import require_numbers
 
 @dataclass(frozen=True)
 class QualityThresholds:
-    """Limits a clip must respect; all lengths in m, angles in rad, speeds per second.
-
-    ``max_penetration`` 5 mm: a quarter of the foot radius, below what a contact solver
-    resolves in one control step. ``contact_margin`` 1 cm: a foot centre within 1 cm of its
-    resting height is treated as touching the ground. ``max_foot_slip`` 0.1 m/s: over a
-    typical 0.2 s stance this drifts 2 cm, the foot radius. ``joint_bound_tolerance``
-    0.01 rad: far below the policy's tracking error. ``max_joint_speed`` 28.6 rad/s: the
-    velocity limit of the A1's thigh and calf motors in a1.urdf (the hip's is 52.4, the thigh
-    and calf bind first). ``com_height_min`` 0.05 m: a lying A1 still has its CoM about half
-    the trunk height (0.057 m) up; ``com_height_max`` 0.8 m: well above any A1 jump.
-    """
+    """Limits a clip must respect; all lengths in m, angles in rad, speeds per second."""
 
     max_penetration: float = 0.005
+    """A quarter of the foot radius: below what a contact solver resolves in one control
+    step."""
     contact_margin: float = 0.01
+    """A foot centre within this of its resting height is treated as touching the ground."""
     max_foot_slip: float = 0.1
+    """Over a typical 0.2 s stance a foot slipping this fast drifts 2 cm, the foot radius."""
     joint_bound_tolerance: float = 0.01
-    max_joint_speed: float = 28.6
+    """How far past the paper's joint bounds a clip may go: far below the policy's tracking
+    error."""
+    max_joint_speed: float = MOTOR_SPEED_LIMIT
+    """The thigh and calf motors' velocity limit in a1.urdf (they bind before the hip's)."""
     com_height_min: float = 0.05
+    """A lying A1 still has its CoM about half the trunk height (0.057 m) up."""
     com_height_max: float = 0.8
+    """Well above any A1 jump."""
 
     def __post_init__(self) -> None:
         require_numbers(

@@ -81,22 +81,44 @@ SIT_MOTION_TYPES = ("sit", "lie")
 
 @dataclass(frozen=True)
 class RetargetConfig:
-    """Parameters of :func:`retarget_keypoints`; lengths in m (A1 size), times in s."""
+    """Parameters of :func:`retarget_keypoints`; lengths in m (A1 size), times in s. The
+    module docstring walks through the pipeline step that uses each."""
 
     scale: float = 0.825
-    lateral_offset: float | None = None  # None: the A1's hip-to-thigh offset (0.085 m)
+    """Keypoint scale from the source to the A1 (Peng et al. 2020 and the paper's Fig. 3)."""
+    lateral_offset: float | None = None
+    """Sideways shift of a foot target from the source's hip-to-toe vector; None: the A1's
+    hip-to-thigh offset (0.085 m), which puts a foot under its hip where the source's is."""
     fps: float = 60.0
+    """Frame rate of the clip: the generated datasets' rate."""
     cutoff_hz: float = 8.0
+    """-3 dB point of the zero-phase low-pass of the keypoints: above a run's 3 Hz stride and
+    its first harmonics, below capture jitter."""
     trunk_cutoff_hz: float = 3.0
+    """Low-pass of the whole-body IK's trunk correction: slower than a stride, so the trunk
+    does not bob with each step."""
     ground_percentile: float = 10.0
+    """A foot's resting height is this low percentile of its height track (robust to a few
+    low outliers)."""
     contact_height: float = 0.02
+    """A source foot within this of its resting height may be in contact (see
+    ``contact_speed``)."""
     contact_speed: float = 0.4
+    """A source foot near its resting height and slower than this (m/s) is in contact; a
+    swinging foot moves faster."""
     min_phase_frames: int = 3
+    """Contact or swing runs shorter than this are flicker, not steps, and are removed."""
     swing_clearance: float = 0.012
+    """Swing feet stay this far up: above the quality check's contact margin."""
     min_hip_height: float = 0.16
+    """Floor of the front and rear hip pairs: a sitting dog's hips come lower than an A1's
+    folded legs allow without burying knees and trunk."""
     sit_min_hip_height: float = 0.12
+    """The hips' floor for ``sit`` and ``lie`` clips, which are meant to come down."""
     knee_clearance: float = 0.02
+    """A knee (calf joint) lower than this raises its hip pair's floor and the fit runs again."""
     knee_iterations: int = 5
+    """At most this many such refits: each raises the floor by the deficit, so few suffice."""
 
     def __post_init__(self) -> None:
         values = {f.name: getattr(self, f.name) for f in fields(self)}

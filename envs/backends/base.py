@@ -44,16 +44,26 @@ class PhysicsBackend(Protocol):
 
 @dataclass(frozen=True)
 class BackendParams:
-    """Simulation settings every backend honours."""
+    """Simulation settings every backend honours: :class:`~quadmimic.envs.config.SimConfig`'s
+    (whose fields say why they have their values), plus the divergence limit."""
 
     timestep: float
+    """Physics step (s)."""
     substeps: int
+    """Physics steps per control step."""
     friction: float
+    """Foot-ground friction μ."""
     kp: float
+    """PD position gain (N·m/rad)."""
     kd: float
+    """PD damping (N·m·s/rad)."""
     contact_timeconst: float
+    """MuJoCo's contact time constant (s)."""
     num_threads: int
-    max_joint_speed: float = 1000.0  # rad/s; beyond this the state is treated as diverged
+    """Threads or worker processes stepping the batch."""
+    max_joint_speed: float = 1000.0
+    """A generalized velocity beyond this (rad/s, m/s) means the simulation diverged: far above
+    what the motors reach (``a1.MOTOR_SPEED_LIMIT``), so only a runaway state crosses it."""
 
     @classmethod
     def from_sim_config(cls, sim) -> BackendParams:

@@ -24,15 +24,22 @@ INTEGRATORS = {"euler": 0, "rk4": 1, "implicit": 2, "implicitfast": 3}
 
 @dataclass(frozen=True)
 class MujocoModelSpec:
-    """What the model needs from the task configuration."""
+    """What the model needs from the task configuration (see
+    :class:`~quadmimic.envs.config.SimConfig` for the reasons of the values)."""
 
     timestep: float
+    """Physics step (s)."""
     friction: float
+    """The floor's friction, which alone sets foot-ground friction (contact priority)."""
     kp: float
+    """Position actuators' gain (N·m/rad)."""
     kd: float
+    """Position actuators' damping (N·m·s/rad)."""
     integrator: str = "implicitfast"
-    # Contact stiffness as MuJoCo's solref time constant; MuJoCo wants it >= 2 x timestep.
+    """MuJoCo integrator: ``implicitfast`` integrates the damping implicitly, which the stiff
+    kd term on the light calves needs at this timestep."""
     contact_timeconst: float = 0.005
+    """Contact stiffness as MuJoCo's solref time constant; MuJoCo wants it >= 2 x timestep."""
 
 
 def build_model(params: MujocoModelSpec):
