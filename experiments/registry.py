@@ -4,18 +4,26 @@ optuna gives what a home-made queue would get wrong: an atomic claim of a waitin
 (``WAITING → RUNNING`` in one guarded update), heartbeats, and a retry of the trials whose
 worker died (``fail_stale_trials`` + ``RetryHeartbeatStaleTrialCallback``). The default storage is a
 SQLite file in the data directory; ``--storage postgresql+psycopg://…`` lets workers on many
-machines share one grid. The study is created (with its tables) before any worker starts,
-because two processes creating a fresh SQLite schema at once race.
+machines share one grid. Creating the schema (optuna's tables) and registering a grid's cells
+happen under one registry lock, so any number of ``bench run`` / ``bench worker`` /
+``bench sweep`` may start together on a fresh storage: unlocked, two processes creating a
+fresh SQLite schema race (``UNIQUE constraint failed: alembic_version.version_num``) and two
+registrations may enqueue a cell twice. The lock is a file beside a SQLite database, a
+PostgreSQL advisory lock on the server (workers on many machines), and for other URLs a file
+in the data directory.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import threading
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import optuna
+import sqlalchemy
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
 from optuna.trial import FrozenTrial, TrialState
 
@@ -42,13 +50,54 @@ def open_storage(
     """The registry storage; every process of one grid must use the same heartbeat."""
     url = url or default_storage_url()
     engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
-    return RDBStorage(
-        url,
-        engine_kwargs=engine_kwargs,
-        heartbeat_interval=heartbeat_s,
-        grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
-        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
-    )
+    with registry_lock(url):  # RDBStorage creates the tables of a fresh storage
+        return RDBStorage(
+            url,
+            engine_kwargs=engine_kwargs,
+            heartbeat_interval=heartbeat_s,
+            grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
+        )
+
+
+# Any fixed 64-bit key: the PostgreSQL advisory lock every quadmimic process agrees on.
+ADVISORY_LOCK_KEY = 0x71756164_6D696D69  # "quadmimi"
+
+
+@contextlib.contextmanager
+def registry_lock(url: str) -> Iterator[None]:
+    """Hold the lock that serialises schema creation and grid registration on ``url``."""
+    if url.startswith("sqlite"):
+        path = url.split("///", 1)[1].split("?", 1)[0] if "///" in url else ""
+        if path in ("", ":memory:"):  # an in-memory database is this process's own
+            yield
+            return
+        with file_lock(Path(path + ".lock")):
+            yield
+        return
+    if url.startswith("postgresql"):
+        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool)
+        try:
+            with engine.connect() as conn:
+                lock = sqlalchemy.text("SELECT pg_advisory_lock(:key)")
+                conn.execute(lock, {"key": ADVISORY_LOCK_KEY})
+                try:
+                    yield
+                finally:
+                    unlock = sqlalchemy.text("SELECT pg_advisory_unlock(:key)")
+                    conn.execute(unlock, {"key": ADVISORY_LOCK_KEY})
+        finally:
+            engine.dispose()
+        return
+    digest = hashlib.sha256(url.encode()).hexdigest()[:16]
+    with file_lock(data_home() / ".locks" / f"registry-{digest}.lock"):
+        yield
+
+
+def storage_url(storage) -> str:
+    """The URL of an RDB storage (optuna wraps it in a cache once a study uses it)."""
+    backend = getattr(storage, "_backend", storage)
+    return str(getattr(backend, "url", ""))
 
 
 def grid_name(experiment: str, preset: str, seeds: int, backend: str, frictions=None) -> str:
@@ -73,14 +122,16 @@ def create_grid(storage: RDBStorage, name: str, cells: Iterable[Cell]) -> optuna
     workers, a PyBullet cell claimed last ran alone for its last 10 min of the nightly grid.
     Equal costs keep the experiments' order.
     """
-    study = optuna.create_study(
-        study_name=name, storage=storage, load_if_exists=True, direction="maximize"
-    )
-    live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
-    present = {t.user_attrs.get(KEY_ATTR) for t in study.get_trials(deepcopy=False, states=live)}
-    for cell in sorted(cells, key=expected_cost, reverse=True):
-        if cell.key not in present:
-            study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
+    with registry_lock(storage_url(storage)):  # two registrations must not both enqueue
+        study = optuna.create_study(
+            study_name=name, storage=storage, load_if_exists=True, direction="maximize"
+        )
+        live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
+        trials = study.get_trials(deepcopy=False, states=live)
+        present = {t.user_attrs.get(KEY_ATTR) for t in trials}
+        for cell in sorted(cells, key=expected_cost, reverse=True):
+            if cell.key not in present:
+                study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
     return study
 
 
