@@ -42,8 +42,8 @@ class AdaptiveKLRate:
 
     SB3 sets the optimizer's rate from ``lr_schedule(progress)`` at the start of every
     ``train()``; :meth:`update` moves the rate from the KL that update reached, as rsl_rl
-    does. It is saved with the model (SB3 pickles the schedule), so a resumed run continues
-    with the rate it had.
+    does. Its rate is saved in each checkpoint's state.json (SB3's pickled copy in model.zip
+    is never loaded), so a resumed run continues with the rate it had.
     """
 
     MIN_RATE, MAX_RATE, FACTOR = 1e-5, 1e-2, 1.5

@@ -12,9 +12,9 @@
       status.json          running | finished, last iteration
 
 Checkpoints are written into a temporary directory and renamed into place, so a directory
-named ``iter_*`` is complete. Metric rows are appended and flushed one by one; on resume rows
-after the checkpoint's iteration (and a torn last line from a kill) are dropped, so every
-iteration appears exactly once.
+named ``iter_*`` is complete (one that does not validate is set aside on resume). Metric rows
+are appended and flushed one by one; on resume rows after the checkpoint's iteration (and a
+torn last line from a kill) are dropped, so every iteration appears exactly once.
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ class RunDirectory:
             raise RunError(f"{self.path} is not a run directory (no config.json)")
         try:
             return load_config_text(self.config_path.read_text())
-        except ConfigError as exc:
+        except (ConfigError, UnicodeDecodeError) as exc:
             raise RunError(f"{self.config_path}: {exc}") from exc
 
     def initialise(self, config: TrainConfig) -> None:
@@ -190,6 +190,17 @@ class RunDirectory:
             shutil.rmtree(tmp)
         tmp.mkdir(parents=True)
         return tmp
+
+    def set_aside_checkpoint(self, iteration: int) -> Path:
+        """Rename a checkpoint that does not validate to ``.invalid_iter_*`` (kept, ignored)."""
+        source = self.checkpoint_dir(iteration)
+        target = self.checkpoints / f".invalid_{source.name}"
+        n = 1
+        while target.exists():
+            target = self.checkpoints / f".invalid_{source.name}.{n}"
+            n += 1
+        os.replace(source, target)
+        return target
 
     def commit_checkpoint(self, tmp: Path, iteration: int) -> Path:
         final = self.checkpoint_dir(iteration)

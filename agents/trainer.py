@@ -1,9 +1,9 @@
 """Training, top to bottom: clips → sampler → env → PPO → learn with the iteration callback.
 
 ``train(config, run_dir)`` starts or continues a run; ``resume=True`` continues from the last
-checkpoint (after a kill at any moment) with the metrics table cut back to that checkpoint, so
-every iteration is recorded exactly once. After the last iteration the final policy is
-evaluated on the training clips and the result written to ``eval/``.
+checkpoint that validates (after a kill at any moment) with the metrics table cut back to that
+checkpoint, so every iteration is recorded exactly once. After the last iteration the final
+policy is evaluated on the training clips and the result written to ``eval/``.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import pandas as pd
 import torch
 
 from quadmimic.agents.callbacks import IterationCallback, metric_columns
-from quadmimic.agents.checkpoint import load_checkpoint, restore_training, save_checkpoint
+from quadmimic.agents.checkpoint import restore_latest, save_checkpoint
 from quadmimic.agents.clipsets import load_clips
 from quadmimic.agents.config import TrainConfig
 from quadmimic.agents.evaluate import ClipEvaluator
@@ -80,9 +80,10 @@ def train(
     start_iteration, wall_offset = 0, 0.0
     checkpoint = None
     if resume and run.latest_checkpoint() is not None:
-        checkpoint = load_checkpoint(run)
+        restored = restore_latest(run, config, venv, sampler, batched)
+        if restored is not None:
+            model, checkpoint = restored
     if checkpoint is not None:
-        model = restore_training(checkpoint, venv, sampler, batched)
         start_iteration = checkpoint.iteration
         metrics.ensure()
         metrics.truncate_after(start_iteration)

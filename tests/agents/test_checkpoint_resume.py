@@ -1,0 +1,201 @@
+"""Resuming from checkpoints loaded without SB3's ``PPO.load``, and from damaged run directories.
+
+The reference is the loading code this project used before (``PPO.load``, which unpickles the
+zip's ``data``; here only on files this test wrote): a run resumed through the new loader must
+give byte-identical metrics and evaluation tables. A truncated or stray latest checkpoint falls
+back to the newest one that validates.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+
+from quadmimic.agents import eval_run, trainer
+from quadmimic.agents.checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    load_checkpoint,
+    policy_spaces,
+)
+from quadmimic.agents.config import train_config
+from quadmimic.agents.ppo import deterministic_policy
+from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.agents.trainer import train
+from quadmimic.benchmark.cli import main
+from tests.agents.checkpoint_helpers import (
+    TINY,
+    assert_same_tables,
+    copy_run,
+    tables,
+    tiny_config,
+    training_env,
+)
+
+
+# -- the loading code before this change (PPO.load), as the reference ---------------------
+def _sb3_restore_latest(run, config, venv, sampler, owner):
+    iteration = run.latest_checkpoint()
+    path = run.checkpoint_dir(iteration)
+    state = json.loads((path / "state.json").read_text())
+    model = PPO.load(path / "model.zip", env=venv, device="cpu")
+    if isinstance(venv, VecNormalize):
+        with np.load(path / "obs_norm.npz") as data:
+            mean, var, count = data["mean"], data["var"], data["count"]
+        venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = mean, var, float(count)
+    sampler.load_state_dict(state["sampler"])
+    if "start_sampler" in state:
+        owner.start_sampler.load_state_dict(state["start_sampler"])
+    owner.rng = np.random.default_rng()
+    owner.rng.bit_generator.state = state["env_rng"]
+    torch_state = np.frombuffer(base64.b64decode(state["torch_rng"]), dtype=np.uint8)
+    torch.set_rng_state(torch.from_numpy(torch_state.copy()))
+    keys = state["numpy_global_rng"]
+    np.random.set_state((keys[0], np.asarray(keys[1], dtype=np.uint32), *keys[2:]))
+    return model, Checkpoint(iteration, path, state)
+
+
+def _sb3_load_policy(checkpoint):
+    model = PPO.load(checkpoint.path / "model.zip", device="cpu")
+    mean = var = None
+    if (checkpoint.path / "obs_norm.npz").exists():
+        with np.load(checkpoint.path / "obs_norm.npz") as data:
+            mean, var = data["mean"], data["var"]
+    return deterministic_policy(model, mean, var)
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """A finished tiny run (checkpoints at 2 and 4), trained uninterrupted."""
+    run = tmp_path_factory.mktemp("base") / "run"
+    train(tiny_config(), run, progress=False)
+    return run
+
+
+@pytest.fixture(scope="module")
+def resumed(base, tmp_path_factory):
+    """``base`` resumed from its iteration-2 checkpoint through the new loader."""
+    run = copy_run(base, tmp_path_factory.mktemp("resumed") / "run", keep_up_to=2)
+    train(tiny_config(), run, resume=True, progress=False)
+    return run
+
+
+def test_resume_is_byte_identical_to_the_ppo_load_path(base, resumed, tmp_path, monkeypatch):
+    state = json.loads((base / "checkpoints" / "iter_000002" / "state.json").read_text())
+    assert state["learning_rate"] != TINY.get("ppo", {}).get("learning_rate", 3e-4)  # adapted
+    assert state["n_updates"] > 0
+    monkeypatch.setattr(trainer, "restore_latest", _sb3_restore_latest)
+    monkeypatch.setattr(eval_run, "load_policy", _sb3_load_policy)
+    reference = copy_run(base, tmp_path / "sb3", keep_up_to=2)
+    train(tiny_config(), reference, resume=True, progress=False)
+    assert_same_tables(resumed, reference)
+    metrics, evals = tables(resumed)
+    assert metrics["iteration"].tolist() == [1, 2, 3, 4]
+    assert {"eval/final.csv", "eval/training/iter_000004.csv"} <= set(evals)
+
+
+def test_a_checkpoint_from_before_resumes_the_same(base, resumed, tmp_path):
+    """No counters in state.json: the rate comes from data's plain field."""
+    run = copy_run(base, tmp_path / "legacy", keep_up_to=2)
+    checkpoint = run / "checkpoints" / "iter_000002"
+    state = json.loads((checkpoint / "state.json").read_text())
+    del state["learning_rate"], state["n_updates"]
+    (checkpoint / "state.json").write_text(json.dumps(state))
+    train(tiny_config(), run, resume=True, progress=False)
+    assert_same_tables(resumed, run)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{}, {"task.action_mode": "reference"}, {"recipe": "tracking"}],
+    ids=["paper", "reference_actions", "tracking"],
+)
+def test_policy_spaces_are_the_envs(overrides):
+    config = train_config(TINY, overrides)
+    venv, _, _ = training_env(config)
+    try:
+        obs_space, action_space = policy_spaces(config)
+        assert obs_space.shape == venv.observation_space.shape
+        assert action_space.dtype == venv.action_space.dtype == np.float32
+        np.testing.assert_array_equal(action_space.low, venv.action_space.low)
+        np.testing.assert_array_equal(action_space.high, venv.action_space.high)
+    finally:
+        venv.close()
+
+
+# -- damaged latest checkpoints: fall back to the newest that validates --------------------
+def _truncate(path, keep=0.5):
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+
+
+DAMAGE = {
+    "truncated_model_zip": lambda c: _truncate(c / "model.zip"),
+    "model_zip_without_policy": lambda c: _rezip_without(c / "model.zip", "policy.pth"),
+    "truncated_obs_norm": lambda c: _truncate(c / "obs_norm.npz"),
+    "truncated_state_json": lambda c: _truncate(c / "state.json"),
+    "state_json_a_list": lambda c: (c / "state.json").write_text("[1, 2, 3]"),
+    "state_json_timesteps_a_string": lambda c: _edit_state(c, num_timesteps="128"),
+    "state_json_rng_cut": lambda c: _edit_state(c, torch_rng="AAAA"),
+    "stray_empty_folder": lambda c: [p.unlink() for p in c.iterdir()],
+}
+
+
+def _rezip_without(path, member):
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        members = {n: archive.read(n) for n in archive.namelist() if n != member}
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+
+
+def _edit_state(checkpoint, **changes):
+    state = json.loads((checkpoint / "state.json").read_text())
+    state.update(changes)
+    (checkpoint / "state.json").write_text(json.dumps(state))
+
+
+@pytest.mark.parametrize("damage", sorted(DAMAGE))
+def test_resume_falls_back_to_the_last_valid_checkpoint(base, resumed, tmp_path, damage, capfd):
+    run = copy_run(base, tmp_path / "run")
+    checkpoint = run / "checkpoints" / "iter_000004"
+    DAMAGE[damage](checkpoint)
+    with pytest.raises(RunError) as refused:  # bench eval: the latest, or a one-line error
+        load_checkpoint(RunDirectory(run))
+    assert isinstance(refused.value, CheckpointError) and "iter_000004" in str(refused.value)
+    assert "\n" not in str(refused.value)
+    capfd.readouterr()
+    train(tiny_config(), run, resume=True, progress=False)
+    warnings = [line for line in capfd.readouterr().err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "iter_000004" in warnings[0], warnings
+    assert (run / "checkpoints" / ".invalid_iter_000004").is_dir()
+    assert RunDirectory(run).list_checkpoints() == [2, 4]  # iteration 4 written anew
+    assert_same_tables(resumed, run)
+
+
+def test_bench_eval_refuses_a_damaged_latest_checkpoint_in_one_line(base, tmp_path, capsys):
+    run = copy_run(base, tmp_path / "run")
+    _truncate(run / "checkpoints" / "iter_000004" / "model.zip")
+    assert main(["eval", str(run)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("bench: error:") and "\n" not in err and "model.zip" in err
+    assert main(["eval", str(run), "--checkpoint", "2"]) == 0
+
+
+def test_no_valid_checkpoint_left_starts_over(base, tmp_path, capfd):
+    run = copy_run(base, tmp_path / "run")
+    for iteration in (2, 4):
+        _truncate(run / "checkpoints" / f"iter_{iteration:06d}" / "model.zip")
+    result = train(tiny_config(), run, resume=True, progress=False, final_evaluation=False)
+    warnings = [line for line in capfd.readouterr().err.splitlines() if "warning" in line]
+    assert len(warnings) == 2
+    assert result.metrics["iteration"].tolist() == [1, 2, 3, 4]
+    assert RunDirectory(run).list_checkpoints() == [2, 4]
