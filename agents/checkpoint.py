@@ -2,7 +2,8 @@
 
 ``model.zip`` is SB3's save (policy, value net, optimizer state, timestep counter);
 ``obs_norm.npz`` the observation statistics; ``state.json`` the iteration, the counters, the
-sampler's sets and history, and the RNG states (env, torch, numpy's global) as plain JSON.
+sampler's sets and history, and the RNG states (env, torch, numpy's global) as plain JSON;
+``metrics.csv`` the metric rows up to the checkpoint (a damaged table is rebuilt from it).
 
 Loading runs no code from any of these files. SB3's ``PPO.load`` is not used: it unpickles
 every ``":serialized:"`` item of the zip's ``data``. Instead the model is rebuilt from the run's
@@ -19,6 +20,7 @@ from __future__ import annotations
 import base64
 import binascii
 import copy
+import csv
 import io
 import json
 import math
@@ -90,6 +92,7 @@ class Checkpoint:
     policy: dict[str, torch.Tensor] | None = None
     optimizer: dict[str, Any] | None = None
     obs_norm: tuple[np.ndarray, np.ndarray, float] | None = None
+    metrics: str | None = None  # metrics.csv as it was at the checkpoint (None: older ones)
 
 
 def save_checkpoint(
@@ -100,6 +103,7 @@ def save_checkpoint(
     sampler: Any,
     env_rng: np.random.Generator,
     env: Any = None,
+    metrics: str | None = None,
 ) -> Path:
     tmp = run.begin_checkpoint(iteration)
     model.save(tmp / "model.zip")
@@ -124,6 +128,8 @@ def save_checkpoint(
     if start_sampler is not None and start_sampler.adaptive:
         state["start_sampler"] = start_sampler.state_dict()
     write_atomic(tmp / "state.json", json.dumps(state))
+    if metrics is not None:
+        write_atomic(tmp / "metrics.csv", metrics)
     return run.commit_checkpoint(tmp, iteration)
 
 
@@ -146,7 +152,10 @@ def load_checkpoint(run: RunDirectory, iteration: int | None = None) -> Checkpoi
     obs_norm = None
     if config.ppo.normalize_observations:
         obs_norm = _read_obs_norm(path / "obs_norm.npz", policy_spaces(config)[0].shape[0])
-    return Checkpoint(iteration, path, state, config, data, tensors, optimizer, obs_norm)
+    metrics = None
+    if (path / "metrics.csv").exists():
+        metrics = _read_metrics(path / "metrics.csv", iteration)
+    return Checkpoint(iteration, path, state, config, data, tensors, optimizer, obs_norm, metrics)
 
 
 def restore_latest(
@@ -439,6 +448,21 @@ def _read_obs_norm(path: Path, size: int) -> tuple[np.ndarray, np.ndarray, float
             f"count a positive number"
         )
     return mean, var, float(count)
+
+
+def _read_metrics(path: Path, iteration: int) -> str:
+    """The metric rows saved with a checkpoint: a header and iterations 1..iteration."""
+    try:
+        text = path.read_text()
+        rows = list(csv.reader(io.StringIO(text)))
+    except (OSError, ValueError, csv.Error) as exc:
+        raise CheckpointError(f"{path} is not readable CSV: {exc}") from None
+    ok = len(rows) == iteration + 1 == text.count("\n") and text.endswith("\n")
+    ok = ok and all(len(r) == len(rows[0]) for r in rows)
+    ok = ok and [r[0] for r in rows[1:]] == [str(i) for i in range(1, iteration + 1)]
+    if not ok:
+        raise CheckpointError(f"{path}: expected the rows of iterations 1..{iteration}")
+    return text
 
 
 # -- counters ------------------------------------------------------------------------------

@@ -14,7 +14,9 @@
 Checkpoints are written into a temporary directory and renamed into place, so a directory
 named ``iter_*`` is complete (one that does not validate is set aside on resume). Metric rows
 are appended and flushed one by one; on resume rows after the checkpoint's iteration (and a
-torn last line from a kill) are dropped, so every iteration appears exactly once.
+torn last line from a kill) are dropped, so every iteration appears exactly once. Each
+checkpoint carries the rows up to it: a deleted or damaged ``metrics.csv`` is rebuilt from
+them rather than losing history.
 """
 
 from __future__ import annotations
@@ -52,6 +54,11 @@ class MetricsTable:
     def __init__(self, path: Path, columns: list[str]):
         self.path = path
         self.columns = columns
+        self.rows: list[str] = []  # the rows written or kept by this process, as CSV lines
+
+    def text(self) -> str:
+        """The table as this process wrote and kept it (what a checkpoint saves)."""
+        return "".join(f"{line}\n" for line in [",".join(self.columns), *self.rows])
 
     def ensure(self) -> None:
         if not self.path.exists():
@@ -76,6 +83,7 @@ class MetricsTable:
             f.write(buffer.getvalue())
             f.flush()
             os.fsync(f.fileno())
+        self.rows.append(buffer.getvalue().rstrip("\n"))
 
     def truncate_after(self, iteration: int) -> int:
         """Keep rows with ``iteration <= iteration`` (and only whole rows); returns kept rows."""
@@ -89,14 +97,61 @@ class MetricsTable:
         for line in body:
             if not line:
                 continue
-            fields = next(csv.reader([line]))
-            if len(fields) != len(self.columns):
-                break
-            if int(fields[0]) > iteration:
+            number = _row_iteration(line, len(self.columns))
+            if number is None or number > iteration:
                 break
             kept.append(line)
         write_atomic(self.path, "\n".join([header, *kept]) + "\n")
+        self.rows = kept
         return len(kept)
+
+    def resume_at(self, iteration: int, saved: str | None) -> str | None:
+        """Rows 1..``iteration`` exactly, on disk and in memory, for a resume from a checkpoint
+        that saved ``saved`` (its copy of the table; None for checkpoints that predate it).
+
+        Rows that are missing or malformed are rebuilt from the copy (the return value says
+        so, for a warning); without a copy they are refused rather than silently dropped.
+        """
+        if saved is None:
+            self.ensure()
+            self.truncate_after(iteration)
+            numbers = [_row_iteration(line, len(self.columns)) for line in self.rows]
+            if numbers != list(range(1, iteration + 1)):
+                raise RunError(
+                    f"{self.path} holds {len(numbers)} whole rows up to iteration {iteration}, "
+                    f"not rows 1..{iteration} (a row is missing or malformed), and the "
+                    "checkpoint predates saved metrics: restore the file or start a new run"
+                )
+            return None
+        lines = saved.rstrip("\n").split("\n")
+        if lines[0].split(",") != self.columns:
+            raise RunError(
+                f"the checkpoint's metrics have columns {lines[0].split(',')[:4]}…, this run "
+                f"writes {self.columns[:4]}…; it belongs to another version of the trainer"
+            )
+        current = self.path.read_text() if self.path.exists() else ""
+        prefix = "".join(f"{line}\n" for line in lines)
+        if current.startswith(prefix):
+            self.truncate_after(iteration)  # only rows after the checkpoint (or a torn one) go
+            if self.rows == lines[1:]:
+                return None
+        self.rows = lines[1:]
+        write_atomic(self.path, prefix)
+        return (
+            f"{self.path}: rows up to iteration {iteration} were missing or malformed; "
+            "rebuilt from the checkpoint"
+        )
+
+
+def _row_iteration(line: str, width: int) -> int | None:
+    """The iteration of a whole, well-formed row; None for anything else."""
+    try:
+        fields = next(csv.reader([line]))
+    except (csv.Error, StopIteration):
+        return None
+    if len(fields) != width or not fields[0].isdigit():
+        return None
+    return int(fields[0])
 
 
 def _cell(value: Any) -> str:

@@ -2,12 +2,14 @@
 
 ``train(config, run_dir)`` starts or continues a run; ``resume=True`` continues from the last
 checkpoint that validates (after a kill at any moment) with the metrics table cut back to that
-checkpoint, so every iteration is recorded exactly once. After the last iteration the final
-policy is evaluated on the training clips and the result written to ``eval/``.
+checkpoint (or rebuilt from its copy of the rows), so every iteration is recorded exactly once.
+After the last iteration the final policy is evaluated on the training clips and the result
+written to ``eval/``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -85,8 +87,9 @@ def train(
             model, checkpoint = restored
     if checkpoint is not None:
         start_iteration = checkpoint.iteration
-        metrics.ensure()
-        metrics.truncate_after(start_iteration)
+        repaired = metrics.resume_at(start_iteration, checkpoint.metrics)
+        if repaired:
+            print(f"warning: {repaired}", file=sys.stderr, flush=True)
         previous = pd.read_csv(run.metrics_path)
         wall_offset = float(previous["wall_s"].iloc[-1]) if len(previous) else 0.0
     else:
@@ -113,7 +116,9 @@ def train(
         return result.summary()
 
     def checkpoint_at(iteration: int) -> None:
-        save_checkpoint(run, iteration, model, normalizer, sampler, batched.rng, batched)
+        save_checkpoint(
+            run, iteration, model, normalizer, sampler, batched.rng, batched, metrics.text()
+        )
         run.set_status(state="running", iteration=iteration, checkpoint=iteration)
 
     bar = Progress(config.iterations, start_iteration, enabled=progress)

@@ -3,8 +3,8 @@
 The payload is a pickle whose ``__reduce__`` creates a marker file: SB3's own loader, a plain
 ``torch.load`` or ``np.load(allow_pickle=True)`` run it (checked first, so the plants are
 live). It is planted in every item of model.zip's ``data``, in each zip member, as an extra
-member, in each array of obs_norm.npz, in each field of state.json, and as each whole
-file. Each case must either be refused with a one-line
+member, in each array of obs_norm.npz, in each field of state.json, in the checkpoint's
+metrics copy, and as each whole file. Each case must either be refused with a one-line
 :class:`RunError` naming the file, or load safely (an item that is never read); the marker
 never appears: under load_checkpoint / load_policy / restore_training in-process, and under
 ``bench eval RUN`` and ``bench train --resume RUN`` as subprocesses.
@@ -161,6 +161,10 @@ def _cases(run: Path) -> dict[str, tuple]:
             cases[f"state[{key}]={form}"] = (plant_state, "safe" if key == "payload" else "refused")
     cases["state.json=pickle"] = (
         lambda c, m: (c / "state.json").write_bytes(_pickled(m)),
+        "refused",
+    )
+    cases["metrics.csv=pickle"] = (
+        lambda c, m: (c / "metrics.csv").write_bytes(_pickled(m)),
         "refused",
     )
     cases["config.json=pickle"] = (

@@ -3,7 +3,8 @@
 The reference is the loading code this project used before (``PPO.load``, which unpickles the
 zip's ``data``; here only on files this test wrote): a run resumed through the new loader must
 give byte-identical metrics and evaluation tables. A truncated or stray latest checkpoint falls
-back to the newest one that validates.
+back to the newest one that validates; a deleted or damaged ``metrics.csv`` is rebuilt from the
+rows the checkpoint carries, or refused when the checkpoint predates them.
 """
 
 from __future__ import annotations
@@ -101,12 +102,13 @@ def test_resume_is_byte_identical_to_the_ppo_load_path(base, resumed, tmp_path, 
 
 
 def test_a_checkpoint_from_before_resumes_the_same(base, resumed, tmp_path):
-    """No counters in state.json: the rate comes from data's plain field."""
+    """No counters in state.json and no metrics copy: the rate comes from data's plain field."""
     run = copy_run(base, tmp_path / "legacy", keep_up_to=2)
     checkpoint = run / "checkpoints" / "iter_000002"
     state = json.loads((checkpoint / "state.json").read_text())
     del state["learning_rate"], state["n_updates"]
     (checkpoint / "state.json").write_text(json.dumps(state))
+    (checkpoint / "metrics.csv").unlink()
     train(tiny_config(), run, resume=True, progress=False)
     assert_same_tables(resumed, run)
 
@@ -143,6 +145,7 @@ DAMAGE = {
     "state_json_a_list": lambda c: (c / "state.json").write_text("[1, 2, 3]"),
     "state_json_timesteps_a_string": lambda c: _edit_state(c, num_timesteps="128"),
     "state_json_rng_cut": lambda c: _edit_state(c, torch_rng="AAAA"),
+    "damaged_metrics_copy": lambda c: (c / "metrics.csv").write_text("iteration\n1\n"),
     "stray_empty_folder": lambda c: [p.unlink() for p in c.iterdir()],
 }
 
@@ -199,3 +202,47 @@ def test_no_valid_checkpoint_left_starts_over(base, tmp_path, capfd):
     assert len(warnings) == 2
     assert result.metrics["iteration"].tolist() == [1, 2, 3, 4]
     assert RunDirectory(run).list_checkpoints() == [2, 4]
+
+
+# -- damaged metrics.csv: rebuilt from the checkpoint's rows --------------------------------
+def _drop_row(path, iteration):
+    lines = path.read_text().splitlines(keepends=True)
+    path.write_text("".join(line for line in lines if not line.startswith(f"{iteration},")))
+
+
+def _garble_row(path, iteration):
+    lines = path.read_text().splitlines(keepends=True)
+    lines[iteration] = "1,not,a,row\n"
+    path.write_text("".join(lines))
+
+
+METRICS_DAMAGE = {
+    "deleted": lambda p: p.unlink(),
+    "emptied": lambda p: p.write_text(""),
+    "row_2_missing": lambda p: _drop_row(p, 2),
+    "row_1_malformed": lambda p: _garble_row(p, 1),
+    "header_damaged": lambda p: p.write_text("iter" + p.read_text()[9:]),
+}
+
+
+@pytest.mark.parametrize("damage", sorted(METRICS_DAMAGE))
+def test_damaged_metrics_are_rebuilt_from_the_checkpoint(base, resumed, tmp_path, damage, capfd):
+    run = copy_run(base, tmp_path / "run", keep_up_to=2)
+    METRICS_DAMAGE[damage](run / "metrics.csv")
+    capfd.readouterr()
+    train(tiny_config(), run, resume=True, progress=False)
+    warnings = [line for line in capfd.readouterr().err.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "rebuilt from the checkpoint" in warnings[0], warnings
+    assert_same_tables(resumed, run)
+    head = (base / "metrics.csv").read_text().splitlines()[:3]
+    assert (run / "metrics.csv").read_text().splitlines()[:3] == head  # rows 1, 2 verbatim
+
+
+@pytest.mark.parametrize("damage", ["deleted", "row_2_missing", "row_1_malformed"])
+def test_damaged_metrics_without_a_saved_copy_are_refused(base, tmp_path, damage):
+    run = copy_run(base, tmp_path / "run", keep_up_to=2)
+    (run / "checkpoints" / "iter_000002" / "metrics.csv").unlink()  # a checkpoint from before
+    METRICS_DAMAGE[damage](run / "metrics.csv")
+    with pytest.raises(RunError, match=r"not rows 1\.\.2") as refused:
+        train(tiny_config(), run, resume=True, progress=False)
+    assert "\n" not in str(refused.value)

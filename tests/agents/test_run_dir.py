@@ -57,3 +57,20 @@ def test_checkpoints_appear_only_when_complete(tmp_path):
     assert run.latest_checkpoint() is None  # a kill here leaves no iter_000004
     run.commit_checkpoint(tmp, 4)
     assert run.latest_checkpoint() == 4
+
+
+def test_resume_at_keeps_whole_rows_and_rebuilds_damaged_ones_from_the_copy(tmp_path):
+    table = MetricsTable(tmp_path / "metrics.csv", ["iteration", "x"])
+    table.ensure()
+    for i in (1, 2):
+        table.append({"iteration": i, "x": 0.5 * i})
+    saved = table.text()
+    assert saved == "iteration,x\n1,0.5\n2,1.0\n"
+    with open(table.path, "a") as f:
+        f.write("3,1.5\n4,2")  # a row past the checkpoint and a torn one
+    assert MetricsTable(table.path, table.columns).resume_at(2, saved) is None
+    assert table.path.read_text() == saved
+    table.path.write_text("iteration,x\n1,0.5\n1,0.5\n")  # row 2 lost, row 1 twice
+    resumed = MetricsTable(table.path, table.columns)
+    assert "rebuilt from the checkpoint" in resumed.resume_at(2, saved)
+    assert table.path.read_text() == resumed.text() == saved
