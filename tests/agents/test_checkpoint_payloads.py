@@ -307,3 +307,37 @@ def test_no_planted_payload_runs_under_the_cli(base, tmp_path, case):
             assert len(warned) == (1 if expected == "refused" else 0), err
             status = json.loads((runs["resume"] / "status.json").read_text())
             assert status["state"] == "finished"
+
+
+def test_truncated_or_flipped_files_are_refused_in_one_line(base, tmp_path, capsys):
+    """Every file of a checkpoint cut short or with a byte flipped: loaded or a RunError."""
+    rng = np.random.default_rng(0)
+    outcomes, problems = Counter(), []
+    files = ("model.zip", "obs_norm.npz", "state.json", "metrics.csv")
+    for name in files:
+        size = (base / "checkpoints" / LATEST / name).stat().st_size
+        damages = [("cut", n) for n in (0, 1, size // 10, size // 2, size - 1)]
+        damages += [("flip", int(n)) for n in rng.integers(0, size, 3)]
+        for kind, at in damages:
+            run = copy_run(base, tmp_path / f"{name}-{kind}-{at}")
+            path = run / "checkpoints" / LATEST / name
+            data = bytearray(path.read_bytes())
+            if kind == "cut":
+                data = data[:at]
+            else:
+                data[at] ^= 0xFF
+            path.write_bytes(bytes(data))
+            try:
+                checkpoint = load_checkpoint(RunDirectory(run))
+                load_policy(checkpoint)
+                outcomes["loaded"] += 1
+            except RunError as exc:
+                outcomes["refused"] += 1
+                if "\n" in str(exc) or str(path.parent) not in str(exc):
+                    problems.append(f"{name} {kind} {at}: {exc}")
+            except Exception as exc:
+                outcomes["traceback"] += 1
+                problems.append(f"{name} {kind} {at}: {type(exc).__name__}: {exc}")
+    with capsys.disabled():
+        print(f"\ndamaged-file cases: {sum(outcomes.values())} tried, {dict(outcomes)}")
+    assert not problems, "\n".join(problems)
