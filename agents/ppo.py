@@ -44,9 +44,9 @@ class AdaptiveKLRate:
     exceeded 2 x ``desired_kl``, multiplied by it if the KL stayed under ``desired_kl`` / 2,
     and kept within [``MIN_RATE``, ``MAX_RATE``]. SB3 sets the optimizer's rate from
     ``lr_schedule(progress)`` at the start of every ``train()``, so this object is the
-    schedule SB3 calls, and :func:`adapt_learning_rate` moves it after each update. It is
-    saved with the model (SB3 pickles the schedule), so a resumed run continues with the
-    rate it had.
+    schedule SB3 calls, and :func:`adapt_learning_rate` moves it after each update.
+    Its rate is saved in each checkpoint's state.json (SB3's pickled copy in model.zip is
+    never loaded), so a resumed run continues with the rate it had.
     """
 
     MIN_RATE, MAX_RATE, FACTOR = 1e-5, 1e-2, 1.5

@@ -1,13 +1,15 @@
 """Training, top to bottom: clips → sampler → env → PPO → learn with the iteration callback.
 
 ``train(config, run_dir)`` starts or continues a run; ``resume=True`` continues from the last
-checkpoint (after a kill at any moment) with the metrics table cut back to that checkpoint, so
-every iteration is recorded exactly once. After the last iteration the final policy is
-evaluated on the training clips and the result written to ``eval/``.
+checkpoint that validates (after a kill at any moment) with the metrics table cut back to that
+checkpoint (or rebuilt from its copy of the rows), so every iteration is recorded exactly once.
+After the last iteration the final policy is evaluated on the training clips and the result
+written to ``eval/``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -18,7 +20,7 @@ import pandas as pd
 import torch
 
 from quadmimic.agents.callbacks import IterationCallback, metric_columns
-from quadmimic.agents.checkpoint import load_checkpoint, restore_training, save_checkpoint
+from quadmimic.agents.checkpoint import restore_latest, save_checkpoint
 from quadmimic.agents.config import TrainConfig
 from quadmimic.agents.evaluate import ClipEvaluator
 from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of, wrap_env
@@ -81,12 +83,14 @@ def train(
     start_iteration, wall_offset = 0, 0.0
     checkpoint = None
     if resume and run.latest_checkpoint() is not None:
-        checkpoint = load_checkpoint(run)
+        restored = restore_latest(run, config, venv, sampler, batched)
+        if restored is not None:
+            model, checkpoint = restored
     if checkpoint is not None:
-        model = restore_training(checkpoint, venv, sampler, batched)
         start_iteration = checkpoint.iteration
-        metrics.ensure()
-        metrics.truncate_after(start_iteration)
+        repaired = metrics.resume_at(start_iteration, checkpoint.metrics)
+        if repaired:
+            print(f"warning: {repaired}", file=sys.stderr, flush=True)
         previous = pd.read_csv(run.metrics_path)
         wall_offset = float(previous["wall_s"].iloc[-1]) if len(previous) else 0.0
     else:
@@ -113,7 +117,9 @@ def train(
         return result.summary()
 
     def checkpoint_at(iteration: int) -> None:
-        save_checkpoint(run, iteration, model, normalizer, sampler, batched.rng, batched)
+        save_checkpoint(
+            run, iteration, model, normalizer, sampler, batched.rng, batched, metrics.text()
+        )
         run.set_status(state="running", iteration=iteration, checkpoint=iteration)
 
     bar = Progress(config.iterations, start_iteration, enabled=progress)

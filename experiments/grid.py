@@ -29,8 +29,10 @@ from quadmimic.experiments.queue import (
     claim,
     main_log,
     open_storage,
+    registry_lock,
     spawn_workers,
     state_counts,
+    storage_url,
     work,
 )
 
@@ -91,14 +93,16 @@ def create_grid(storage, name: str, cells: Iterable[Cell]) -> optuna.Study:
     claimed last runs alone while the other workers sit idle. Equal costs keep the
     experiments' order.
     """
-    study = optuna.create_study(
-        study_name=name, storage=storage, load_if_exists=True, direction="maximize"
-    )
-    live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
-    present = {t.user_attrs.get(KEY_ATTR) for t in study.get_trials(deepcopy=False, states=live)}
-    for cell in sorted(cells, key=expected_cost, reverse=True):
-        if cell.key not in present:
-            study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
+    with registry_lock(storage_url(storage)):  # two registrations must not both enqueue
+        study = optuna.create_study(
+            study_name=name, storage=storage, load_if_exists=True, direction="maximize"
+        )
+        live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
+        trials = study.get_trials(deepcopy=False, states=live)
+        present = {t.user_attrs.get(KEY_ATTR) for t in trials}
+        for cell in sorted(cells, key=expected_cost, reverse=True):
+            if cell.key not in present:
+                study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
     return study
 
 

@@ -4,8 +4,13 @@ optuna gives what a home-made queue would get wrong: an atomic claim of a waitin
 (``WAITING → RUNNING`` in one guarded update), heartbeats, and a retry of the trials whose
 worker died (``fail_stale_trials`` + ``RetryHeartbeatStaleTrialCallback``). The default
 storage is a SQLite file in the data directory; ``--storage postgresql+psycopg://…`` lets
-workers on many machines share one queue. A study is created (with its tables) before any
-worker starts, because two processes creating a fresh SQLite schema at once race.
+workers on many machines share one queue. Creating the schema (optuna's tables) and
+registering a grid's cells happen under one :func:`registry_lock`, so any number of ``bench
+run`` / ``bench worker`` / ``bench sweep`` may start together on a fresh storage: unlocked,
+two processes creating a fresh SQLite schema race (``UNIQUE constraint failed:
+alembic_version.version_num``) and two registrations may enqueue a cell twice. The lock is a
+file beside a SQLite database, a PostgreSQL advisory lock on the server (workers on many
+machines), and for other URLs a file in the data directory.
 
 Here: the storage (:func:`open_storage`), the claim of an enqueued trial (:func:`claim`),
 the heartbeat of a running one (:class:`Heartbeat`), trials per state
@@ -18,6 +23,7 @@ grid's cells, :mod:`~quadmimic.experiments.grid`; a sweep's trials,
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import socket
 import subprocess
@@ -26,11 +32,12 @@ import threading
 import time
 import traceback
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Protocol
 
 import optuna
+import sqlalchemy
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback, fail_stale_trials
 from optuna.trial import FrozenTrial, TrialState
 
@@ -63,13 +70,54 @@ def open_storage(
     """The queue's storage; every process of one grid or sweep must use the same heartbeat."""
     url = url or default_storage_url()
     engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
-    return RDBStorage(
-        url,
-        engine_kwargs=engine_kwargs,
-        heartbeat_interval=heartbeat_s,
-        grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
-        heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
-    )
+    with registry_lock(url):  # RDBStorage creates the tables of a fresh storage
+        return RDBStorage(
+            url,
+            engine_kwargs=engine_kwargs,
+            heartbeat_interval=heartbeat_s,
+            grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
+        )
+
+
+# Any fixed 64-bit key: the PostgreSQL advisory lock every quadmimic process agrees on.
+ADVISORY_LOCK_KEY = 0x71756164_6D696D69  # "quadmimi"
+
+
+@contextlib.contextmanager
+def registry_lock(url: str) -> Iterator[None]:
+    """Hold the lock that serialises schema creation and grid registration on ``url``."""
+    if url.startswith("sqlite"):
+        path = url.split("///", 1)[1].split("?", 1)[0] if "///" in url else ""
+        if path in ("", ":memory:"):  # an in-memory database is this process's own
+            yield
+            return
+        with file_lock(Path(path + ".lock")):
+            yield
+        return
+    if url.startswith("postgresql"):
+        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool)
+        try:
+            with engine.connect() as conn:
+                lock = sqlalchemy.text("SELECT pg_advisory_lock(:key)")
+                conn.execute(lock, {"key": ADVISORY_LOCK_KEY})
+                try:
+                    yield
+                finally:
+                    unlock = sqlalchemy.text("SELECT pg_advisory_unlock(:key)")
+                    conn.execute(unlock, {"key": ADVISORY_LOCK_KEY})
+        finally:
+            engine.dispose()
+        return
+    digest = hashlib.sha256(url.encode()).hexdigest()[:16]
+    with file_lock(data_home() / ".locks" / f"registry-{digest}.lock"):
+        yield
+
+
+def storage_url(storage) -> str:
+    """The URL of an RDB storage (optuna wraps it in a cache once a study uses it)."""
+    backend = getattr(storage, "_backend", storage)
+    return str(getattr(backend, "url", ""))
 
 
 def claim(study: optuna.Study) -> optuna.Trial | None:
