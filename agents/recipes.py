@@ -3,10 +3,15 @@
 ``paper`` is the paper's setup, bit for bit: it sets nothing, so its runs keep the content
 hashes they had before recipes existed. ``tracking`` is the suite's recipe for policies that
 follow their references rather than merely survive them; each of its keys is a documented
-switch of :class:`~quadmimic.envs.config.TaskConfig`, :class:`~quadmimic.agents.config.
-SamplerConfig` or :class:`~quadmimic.agents.config.PPOConfig`, and README's ablation table
-measures each one switched off alone. A key given explicitly (``-o key=value`` or a config
-file) wins over the recipe's.
+switch of :class:`~quadmimic.envs.config.TaskConfig` or
+:class:`~quadmimic.envs.sampling.SamplerConfig`, and ``bench perf ablation`` measures each
+one switched off alone (:data:`LEVERS`). A key given explicitly (``-o key=value`` or a
+config file) wins over the recipe's.
+
+``task.reward.feet_weight`` 0.6 instead of the paper's 0.15: with the other switches on, the
+policies met the CoM and orientation thresholds of ``tracked`` on most clips while the mean
+foot distance sat just above its 0.1 m; 0.15 of a 1.35 maximum gave the feet too little
+pull.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ TRACKING: Mapping[str, Any] = MappingProxyType(
         "task.observation_frame": "heading",
         "task.start_sampling.mode": "adaptive",
         "sampler.success": "tracked",
+        "task.reward.feet_weight": 0.6,
     }
 )
 
@@ -42,6 +48,7 @@ LEVERS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
         "heading_frame": {"task.observation_frame": "world"},
         "adaptive_start": {"task.start_sampling.mode": "uniform"},
         "ams_on_tracked": {"sampler.success": "survived"},
+        "feet_weight": {"task.reward.feet_weight": 0.15},
     }
 )
 

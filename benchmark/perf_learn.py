@@ -182,6 +182,76 @@ def _nightly(
     }
 
 
+GENERALIZE_FRICTIONS = (0.3, 0.8, 1.5)
+# Walking, turning and gait changes of the paper-style set: what the held-out clips are made
+# of (the validation set is random-mixed clips and a star trace), minus jumps and postures.
+GENERALIZE_TRAIN_CLIPS = "paper:random_mixed,star,triangle,turn_left,turn_right"
+
+
+def _generalize(
+    out: Path,
+    minutes: float,
+    clips: str,
+    recipe: str = "paper",
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Train on ``clips`` for ``minutes``, then evaluate on clips it never saw.
+
+    The held-out set is the 47 ``validation`` random-mixed clips of 30 s and the 40 s star
+    trace at three frictions (the paper's Sec. V-B / V-C checks).
+    """
+    config = train_config(
+        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100, "recipe": recipe},
+        {"sampler.name": "ams", "seed": seed, **(overrides or {})},
+    )
+    began = time.perf_counter()
+    result = train(
+        config,
+        out / f"generalize-{recipe}-s{seed}",
+        progress=None,
+        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
+        final_evaluation=False,
+    )
+    train_wall = time.perf_counter() - began
+    training = evaluate_run(result.run, tag="final").per_clip
+    validation = evaluate_run(result.run, clips="validation:random_mixed", tag="validation")
+    per_clip = validation.per_clip
+    star = {}
+    for mu in GENERALIZE_FRICTIONS:
+        row = evaluate_run(result.run, clips="validation:star", friction=mu, tag=f"star-mu{mu:g}")
+        clip = row.per_clip.iloc[0]
+        star[f"{mu:g}"] = {
+            "survived": bool(clip["survived"]),
+            "tracked": bool(clip["tracked"]),
+            "end_time_s": round(float(clip["end_time_s"]), 2),
+            "com_error": round(float(clip["com_error_mean"]), 4),
+        }
+    return {
+        "recipe": recipe,
+        "seed": seed,
+        "train_clips": clips,
+        "overrides": {k: str(v) for k, v in (overrides or {}).items()},
+        "minutes": minutes,
+        "train_wall_s": round(train_wall, 1),
+        "iterations": result.iterations,
+        "env_steps": int(result.metrics["timesteps"].iloc[-1]),
+        "train_set": {
+            "clips": len(training),
+            "survived": int(training["survived"].sum()),
+            "tracked": int(training["tracked"].sum()),
+        },
+        "validation": {
+            "clips": len(per_clip),
+            "survived": int(per_clip["survived"].sum()),
+            "tracked": int(per_clip["tracked"].sum()),
+            "com_error": round(float(per_clip["com_error_mean"].mean()), 4),
+        },
+        "star": star,
+        "run": str(result.run.path),
+    }
+
+
 def run(
     only: str | None = None,
     trot_minutes: float = 20.0,
@@ -192,6 +262,8 @@ def run(
     recipe: str = "paper",
     overrides: dict[str, Any] | None = None,
     seed: int = 0,
+    generalize_minutes: float = 60.0,
+    generalize_clips: str = GENERALIZE_TRAIN_CLIPS,
 ) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(prefix="quadmimic_perf_learn_") as tmp:
         out = Path(out_dir) if out_dir else Path(tmp)
@@ -203,6 +275,10 @@ def run(
         if only in (None, "nightly"):
             result["nightly"] = _nightly(
                 out, nightly_minutes, nightly_clips, recipe, overrides, seed
+            )
+        if only == "generalize":
+            result["generalize"] = _generalize(
+                out, generalize_minutes, generalize_clips, recipe, overrides, seed
             )
     return result
 
@@ -243,5 +319,20 @@ def render(result: dict[str, Any]) -> str:
                 f"  {p['wall_s'] / 60:6.1f} min  {p['env_steps'] / 1e6:6.2f} M steps  "
                 f"survived {p['survived']:3d}  tracked {p['tracked']:3d}  "
                 f"CoM {p['com_error']:.3f} m"
+            )
+    if "generalize" in result:
+        g = result["generalize"]
+        v, t = g["validation"], g["train_set"]
+        lines.append(
+            f"generalize: recipe {g['recipe']}, seed {g['seed']}, trained on {g['train_clips']} "
+            f"for {g['minutes']:g} min ({g['env_steps'] / 1e6:.1f} M env steps): training set "
+            f"{t['tracked']}/{t['clips']} tracked; validation {v['tracked']}/{v['clips']} "
+            f"tracked ({100 * v['tracked'] / v['clips']:.0f} %), {v['survived']} survived, mean "
+            f"CoM error {v['com_error']:.3f} m"
+        )
+        for mu, star in g["star"].items():
+            lines.append(
+                f"  40 s star at μ {mu}: {'tracked' if star['tracked'] else 'not tracked'}, "
+                f"ended at {star['end_time_s']} s, mean CoM error {star['com_error']:.3f} m"
             )
     return "\n".join(lines)

@@ -85,8 +85,27 @@ def _perf_learn(args: argparse.Namespace) -> int:
         recipe=args.recipe,
         overrides=parse_overrides(args.override),
         seed=args.seed,
+        generalize_minutes=args.generalize_minutes,
+        generalize_clips=args.generalize_clips or perf_learn.GENERALIZE_TRAIN_CLIPS,
     )
     print(json.dumps(result) if args.json else perf_learn.render(result))
+    return 0
+
+
+def _perf_ablation(args: argparse.Namespace) -> int:
+    from quadmimic.benchmark import perf_recipes
+
+    result = perf_recipes.ablation(
+        Path(args.out), args.recipe, args.minutes, args.seeds, args.workers, args.clips
+    )
+    print(json.dumps(result) if args.json else perf_recipes.render_ablation(result))
+    return 0
+
+
+def _perf_plot_learn(args: argparse.Namespace) -> int:
+    from quadmimic.benchmark import perf_recipes
+
+    print(perf_recipes.plot([Path(f) for f in args.results], Path(args.output)))
     return 0
 
 
@@ -113,13 +132,38 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
 
     learn = perf_sub.add_parser("learn", help="training speed and time-to-learn benchmarks")
     learn.add_argument("--json", action="store_true", help="print one JSON object")
-    learn.add_argument("--only", choices=["speed", "trot", "nightly"], help="run one part")
+    learn.add_argument(
+        "--only", choices=["speed", "trot", "nightly", "generalize"], help="run one part"
+    )
     learn.add_argument("--trot-minutes", type=float, default=20.0, help="trot budget")
     learn.add_argument("--nightly-minutes", type=float, default=60.0, help="nightly budget")
     learn.add_argument("--speed-iterations", type=int, default=8)
     learn.add_argument("--nightly-clips", default="nightly", help="clip set of the AMS part")
     learn.add_argument("--out", help="keep the benchmark's runs here (default: a temp dir)")
+    learn.add_argument("--generalize-minutes", type=float, default=60.0)
+    learn.add_argument(
+        "--generalize-clips", default=None, help="training set of the generalize part"
+    )
     learn.add_argument("--recipe", default="paper", help="training recipe of the nightly part")
     learn.add_argument("--seed", type=int, default=0, help="seed of the nightly part")
     add_override_option(learn)
     learn.set_defaults(func=_perf_learn)
+
+    ablation = perf_sub.add_parser(
+        "ablation", help="a recipe, then each of its levers switched off alone, over seeds"
+    )
+    ablation.add_argument("--recipe", default="tracking")
+    ablation.add_argument("--minutes", type=float, default=6.0, help="wall budget per run")
+    ablation.add_argument("--seeds", type=int, default=2)
+    ablation.add_argument("--workers", type=int, default=2, help="runs at once (one core each)")
+    ablation.add_argument("--clips", default="nightly")
+    ablation.add_argument("--out", required=True, help="where the runs and their JSON go")
+    ablation.add_argument("--json", action="store_true")
+    ablation.set_defaults(func=_perf_ablation)
+
+    plot = perf_sub.add_parser(
+        "plot-learn", help="PNG of tracked clips over wall time from `perf learn --json` files"
+    )
+    plot.add_argument("results", nargs="+")
+    plot.add_argument("-o", "--output", required=True)
+    plot.set_defaults(func=_perf_plot_learn)
