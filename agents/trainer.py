@@ -42,6 +42,22 @@ class TrainResult:
     metrics: pd.DataFrame
 
 
+def build_training_env(config: TrainConfig):
+    """The clips, the sampler that picks them, the batched env and its SB3 view of a run."""
+    motions = MotionLibrary.from_clip_set(config.clips)
+    sampler = make_sampler(config.sampler, len(motions))
+    batched = make(
+        config.env,
+        motions,
+        num_envs=config.num_envs,
+        backend=config.backend,
+        config=config.task,
+        sampler=sampler,
+        seed=config.seed,
+    )
+    return motions, sampler, batched, wrap_env(ImitationVecEnv(batched), config)
+
+
 def train(
     config: TrainConfig,
     run_dir: Path | str,
@@ -65,18 +81,7 @@ def train(
         run.initialise(config)
 
     # The clips, the sampler that picks them, and the batched env on the chosen backend.
-    motions = MotionLibrary.from_clip_set(config.clips)
-    sampler = make_sampler(config.sampler, len(motions))
-    batched = make(
-        config.env,
-        motions,
-        num_envs=config.num_envs,
-        backend=config.backend,
-        config=config.task,
-        sampler=sampler,
-        seed=config.seed,
-    )
-    venv = wrap_env(ImitationVecEnv(batched), config)
+    motions, sampler, batched, venv = build_training_env(config)
     evaluator = ClipEvaluator(motions, config.task, config.eval, backend=config.backend)
 
     metrics = MetricsTable(run.metrics_path, metric_columns(REWARD_TERMS, tuple(sampler.stats())))

@@ -63,6 +63,17 @@ def _speed(out: Path, iterations: int) -> dict[str, Any]:
     }
 
 
+def _curve_point(iteration: int, row: dict[str, Any], wall: float) -> dict[str, Any]:
+    """One training evaluation of a benchmark's curve."""
+    return {
+        "iteration": iteration,
+        "env_steps": int(row["timesteps"]),
+        "wall_s": round(wall, 1),
+        "survived": int(row["eval/survived"]),
+        "com_error": round(float(row["eval/com_error"]), 4),
+    }
+
+
 def _trot(out: Path, minutes: float) -> dict[str, Any]:
     config = train_config(
         {"clips": "trot", "iterations": 100_000, "checkpoint_every": 100},
@@ -76,13 +87,7 @@ def _trot(out: Path, minutes: float) -> dict[str, Any]:
         wall = time.perf_counter() - began
         if "eval/survived" in row:
             curve.append(
-                {
-                    "iteration": iteration,
-                    "env_steps": int(row["timesteps"]),
-                    "wall_s": round(wall, 1),
-                    "survived": bool(row["eval/survived"]),
-                    "com_error": round(float(row["eval/com_error"]), 4),
-                }
+                {**_curve_point(iteration, row, wall), "survived": bool(row["eval/survived"])}
             )
             if row["eval/survived"] == 1 and row["eval/com_error"] < TROT_COM_THRESHOLD:
                 reached.update(curve[-1])
@@ -126,14 +131,7 @@ def _nightly(
         wall = time.perf_counter() - began
         if "eval/tracked" in row:
             curve.append(
-                {
-                    "iteration": iteration,
-                    "env_steps": int(row["timesteps"]),
-                    "wall_s": round(wall, 1),
-                    "survived": int(row["eval/survived"]),
-                    "tracked": int(row["eval/tracked"]),
-                    "com_error": round(float(row["eval/com_error"]), 4),
-                }
+                {**_curve_point(iteration, row, wall), "tracked": int(row["eval/tracked"])}
             )
         return wall > minutes * 60
 

@@ -62,21 +62,7 @@ def assert_same_tables(a: Path, b: Path) -> None:
 
 def training_env(config: TrainConfig):
     """The venv, sampler and batched env ``train`` builds (for restore_training directly)."""
-    from quadmimic.agents.ppo import wrap_env
-    from quadmimic.agents.vec_env import ImitationVecEnv
-    from quadmimic.envs.motion_library import MotionLibrary
-    from quadmimic.envs.registry import make
-    from quadmimic.envs.sampling import make_sampler
+    from quadmimic.agents.trainer import build_training_env
 
-    motions = MotionLibrary.from_clip_set(config.clips)
-    sampler = make_sampler(config.sampler, len(motions))
-    batched = make(
-        config.env,
-        motions,
-        num_envs=config.num_envs,
-        backend=config.backend,
-        config=config.task,
-        sampler=sampler,
-        seed=config.seed,
-    )
-    return wrap_env(ImitationVecEnv(batched), config), sampler, batched
+    _, sampler, batched, venv = build_training_env(config)
+    return venv, sampler, batched
