@@ -3,7 +3,10 @@
 ``model.zip`` is SB3's save (policy, value net, optimizer state, timestep counter);
 ``obs_norm.npz`` the observation statistics; ``state.json`` the iteration, the counters, the
 sampler's sets and history, and the RNG states (env, torch, numpy's global) as plain JSON;
-``metrics.csv`` the metric rows up to the checkpoint (a damaged table is rebuilt from it).
+``metrics.csv`` the metric rows up to the checkpoint (a damaged table is rebuilt from it);
+``env_state.npz`` the running episodes (clip, time, step and action history of every env, the
+simulator state, the episode sums, SB3's last observation), so a resumed run continues the
+very episodes the killed one was in: its tables are those of a run never stopped.
 
 Loading runs no code from any of these files. SB3's ``PPO.load`` is not used: it unpickles
 every ``":serialized:"`` item of the zip's ``data``. Instead the model is rebuilt from the run's
@@ -45,6 +48,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from quadmimic.agents.config import TrainConfig
 from quadmimic.agents.ppo import build_ppo, deterministic_policy, policy_kwargs
 from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.agents.vec_env import ImitationVecEnv
 from quadmimic.assets.storage import write_atomic
 
 # The members of SB3's model.zip: those read, and those never read (SB3 writes them too).
@@ -94,6 +98,7 @@ class Checkpoint:
     optimizer: dict[str, Any] | None = None
     obs_norm: tuple[np.ndarray, np.ndarray, float] | None = None
     metrics: str | None = None  # metrics.csv as it was at the checkpoint (None: older ones)
+    env_state: dict[str, np.ndarray] | None = None  # env_state.npz (None: older ones)
 
 
 def save_checkpoint(
@@ -131,7 +136,34 @@ def save_checkpoint(
     write_atomic(tmp / "state.json", json.dumps(state))
     if metrics is not None:
         write_atomic(tmp / "metrics.csv", metrics)
+    arrays = _env_arrays(model, env)
+    if arrays:
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        write_atomic(tmp / "env_state.npz", buffer.getvalue())
     return run.commit_checkpoint(tmp, iteration)
+
+
+def _imitation_env(model: PPO) -> ImitationVecEnv | None:
+    venv = model.get_env()
+    while not isinstance(venv, ImitationVecEnv) and hasattr(venv, "venv"):
+        venv = venv.venv
+    return venv if isinstance(venv, ImitationVecEnv) else None
+
+
+def _env_arrays(model: PPO, env: Any) -> dict[str, np.ndarray]:
+    """The running episodes, namespaced: ``env/`` the batched env, ``episode/`` the episode
+    sums of the SB3 view, ``sb3/`` the observation the next rollout starts from."""
+    if env is None or not hasattr(env, "state_dict"):
+        return {}
+    arrays = {f"env/{key}": value for key, value in env.state_dict().items()}
+    vec = _imitation_env(model)
+    if vec is not None:
+        arrays.update({f"episode/{key}": value for key, value in vec.episode_state().items()})
+    if isinstance(model._last_obs, np.ndarray):
+        arrays["sb3/last_obs"] = model._last_obs
+        arrays["sb3/last_episode_starts"] = np.asarray(model._last_episode_starts, dtype=bool)
+    return arrays
 
 
 def load_checkpoint(run: RunDirectory, iteration: int | None = None) -> Checkpoint:
@@ -156,7 +188,12 @@ def load_checkpoint(run: RunDirectory, iteration: int | None = None) -> Checkpoi
     metrics = None
     if (path / "metrics.csv").exists():
         metrics = _read_metrics(path / "metrics.csv", iteration)
-    return Checkpoint(iteration, path, state, config, data, tensors, optimizer, obs_norm, metrics)
+    env_state = None
+    if (path / "env_state.npz").exists():
+        env_state = _read_env_state(path / "env_state.npz", config)
+    return Checkpoint(
+        iteration, path, state, config, data, tensors, optimizer, obs_norm, metrics, env_state
+    )
 
 
 def restore_latest(
@@ -204,6 +241,13 @@ def restore_training(
         raise CheckpointError(f"{checkpoint.path / 'state.json'}: sampler state: {exc}") from None
     if isinstance(venv, VecNormalize) and checkpoint.obs_norm is None:
         raise CheckpointError(f"{checkpoint.path} has no obs_norm.npz; this run normalises")
+    episodes = _split(checkpoint.env_state)
+    if episodes is not None:
+        # Validates before it changes anything; the env is rebuilt on any later failure.
+        try:
+            env_rng_owner.load_state_dict(episodes["env"])
+        except ValueError as exc:
+            raise CheckpointError(f"{checkpoint.path / 'env_state.npz'}: {exc}") from None
 
     model = build_ppo(config, venv)
     try:
@@ -222,6 +266,17 @@ def restore_training(
     if isinstance(venv, VecNormalize):  # shapes checked against the config on loading
         mean, var, count = checkpoint.obs_norm
         venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = mean, var, count
+    if episodes is not None:
+        vec = _imitation_env(model)
+        if vec is not None and episodes["episode"]:
+            try:
+                vec.load_episode_state(episodes["episode"])
+            except ValueError as exc:
+                raise CheckpointError(f"{checkpoint.path / 'env_state.npz'}: {exc}") from None
+        if episodes["sb3"]:
+            # SB3 resets the envs at the start of learn() unless it has a last observation.
+            model._last_obs = episodes["sb3"]["last_obs"]
+            model._last_episode_starts = episodes["sb3"]["last_episode_starts"]
     sampler.load_state_dict(state["sampler"])
     if "start_sampler" in state:
         env_rng_owner.start_sampler.load_state_dict(state["start_sampler"])
@@ -449,6 +504,43 @@ def _read_obs_norm(path: Path, size: int) -> tuple[np.ndarray, np.ndarray, float
             f"count a positive number"
         )
     return mean, var, float(count)
+
+
+ENV_STATE_KEYS = re.compile(r"(env|episode|sb3)/[A-Za-z0-9_./]+")
+
+
+def _read_env_state(path: Path, config: TrainConfig) -> dict[str, np.ndarray]:
+    """The arrays of ``env_state.npz``: plain numeric arrays under known prefixes, SB3's
+    observation of the config's shape; the env checks its own part when it loads it."""
+    try:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError("not an .npz archive")
+        with data:
+            arrays = {key: np.asarray(data[key]) for key in data.files}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise CheckpointError(f"{path} is not a readable npz: {exc}") from None
+    for key, value in arrays.items():
+        if not ENV_STATE_KEYS.fullmatch(key) or value.dtype.kind not in "biuf":
+            raise CheckpointError(f"{path}: unexpected array {key!r} ({value.dtype})")
+    if "sb3/last_obs" in arrays:
+        shape = (config.num_envs, policy_spaces(config)[0].shape[0])
+        obs, starts = arrays["sb3/last_obs"], arrays.get("sb3/last_episode_starts")
+        ok = obs.shape == shape and obs.dtype == np.float32 and np.isfinite(obs).all()
+        ok = ok and starts is not None and starts.shape == shape[:1] and starts.dtype == bool
+        if not ok:
+            raise CheckpointError(f"{path}: sb3/last_obs must be finite float32 {shape}")
+    return arrays
+
+
+def _split(arrays: dict[str, np.ndarray] | None) -> dict[str, dict[str, np.ndarray]] | None:
+    if arrays is None:
+        return None
+    parts: dict[str, dict[str, np.ndarray]] = {"env": {}, "episode": {}, "sb3": {}}
+    for key, value in arrays.items():
+        prefix, name = key.split("/", 1)
+        parts[prefix][name] = value
+    return parts if parts["env"] else None
 
 
 def _read_metrics(path: Path, iteration: int) -> str:

@@ -98,6 +98,7 @@ def evaluation_task(task: TaskConfig, motions: MotionLibrary, friction: float | 
         "early_termination": True,
         "termination.com_error": None,
         "termination.orientation_error": None,
+        "termination.feet_error": None,
         "episode_length_s": float(motions.duration.max()) + task.sim.control_dt,
     }
     if friction is not None:

@@ -85,6 +85,33 @@ class ImitationVecEnv(VecEnv):
     def close(self) -> None:
         self.batched.close()
 
+    def episode_state(self) -> dict[str, np.ndarray]:
+        """The running episodes' return, length and per-term sums (the metrics of the
+        episodes that end after a resume need them)."""
+        return {
+            "episode_return": self._episode_return.copy(),
+            "episode_length": self._episode_length.copy(),
+            **{f"term/{name}": value.copy() for name, value in self._episode_terms.items()},
+        }
+
+    def load_episode_state(self, state: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`episode_state`; raises ``ValueError`` (nothing changed) on a mismatch."""
+        n = self.num_envs
+        for key, value in state.items():
+            value = np.asarray(value)
+            kind = "i" if key == "episode_length" else "f"
+            if value.shape != (n,) or value.dtype.kind != kind or not np.isfinite(value).all():
+                raise ValueError(f"episode state {key}: expected finite {kind} ({n},)")
+        if "episode_return" not in state or "episode_length" not in state:
+            raise ValueError("episode state lacks episode_return or episode_length")
+        self._episode_return[:] = state["episode_return"]
+        self._episode_length[:] = state["episode_length"]
+        self._episode_terms = {
+            key[len("term/") :]: np.array(value, dtype=np.float64)
+            for key, value in state.items()
+            if key.startswith("term/")
+        }
+
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
         self._seed = seed
         return [seed] * self.num_envs

@@ -24,9 +24,11 @@ def _frictions(text: str | None) -> tuple[float, ...] | None:
 
 
 def _request(args: argparse.Namespace):
+    from quadmimic.agents.recipes import recipe_overrides
     from quadmimic.benchmark.cli import request_from
     from quadmimic.experiments.grid import RunRequest
 
+    recipe_overrides(args.recipe)  # an unknown recipe is refused before anything registers
     return request_from(
         RunRequest, args, workers=getattr(args, "workers", 1), frictions=_frictions(args.frictions)
     )
@@ -78,8 +80,10 @@ def _worker(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
+    from quadmimic.agents.recipes import recipe_overrides
     from quadmimic.reports.report import build_report
 
+    recipe_overrides(args.recipe)
     experiments = list(args.experiments)
     if "sweep" in experiments:  # the latest sweep's report
         from quadmimic.reports.sweep_report import build_sweep_report
@@ -88,7 +92,9 @@ def _report(args: argparse.Namespace) -> int:
         print(f"report: {build_sweep_report(None, args.out)}")
         if not experiments:
             return 0
-    path = build_report(experiments or ["all"], out_dir=args.out, preset_name=args.preset)
+    path = build_report(
+        experiments or ["all"], out_dir=args.out, preset_name=args.preset, recipe=args.recipe
+    )
     print(f"report: {path}")
     return 0
 
@@ -100,6 +106,9 @@ def _grid_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="mujoco", help="physics backend for training")
     parser.add_argument("--storage", help="optuna storage URL (default: SQLite in the data dir)")
     parser.add_argument("--frictions", help="friction_sweep grid, e.g. 0.2,0.3,0.5,0.8,1.5")
+    parser.add_argument(
+        "--recipe", default="paper", help="training recipe of every cell: paper | tracking"
+    )
     parser.add_argument(
         "--heartbeat",
         dest="heartbeat_s",
@@ -131,4 +140,5 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     )
     report.add_argument("-o", "--out", help="output directory (default: DATA/reports)")
     report.add_argument("--preset", help="preset whose runs to report (default: the largest found)")
+    report.add_argument("--recipe", default="paper", help="recipe whose runs to report")
     report.set_defaults(func=_report)

@@ -17,6 +17,7 @@ from quadmimic.envs.config import TaskConfig
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.observation import ObservationLayout, observation
 from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformClipSampler
+from quadmimic.envs.state import STATE_SIZE, pack_state, unpack_state
 from quadmimic.envs.task import query_window, reward_terms, robot_features, tracking_errors
 
 
@@ -157,6 +158,8 @@ class BatchedImitationEnv:
             terminated = terminated | (errors["com"] > bounds.com_error)
         if bounds.orientation_error is not None:
             terminated = terminated | (errors["orientation"] > bounds.orientation_error)
+        if bounds.feet_error is not None:
+            terminated = terminated | (errors["feet"] > bounds.feet_error)
         clip_over = times >= self.motions.duration[self.clip_ids] - 1e-9
         truncated = ~terminated & ((self.steps >= self.config.max_episode_steps) | clip_over)
         diverged = contacts.diverged
@@ -196,6 +199,58 @@ class BatchedImitationEnv:
             self.motions, self.clip_ids[env_ids], self.times[env_ids], self.layout.reference_offsets
         )
         self._obs[env_ids] = observation(state, features, window, self.config.observation_frame)
+
+    # -- exact resume ------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The running episodes as arrays: which clip and time each env is at, its action
+        history, its last observation and the simulator state.
+
+        With :meth:`load_state_dict` (and the RNG and sampler states, which their owners
+        save) a resumed run steps exactly as one that was never stopped. A backend with
+        ``physics_snapshot`` (MuJoCo) restores bit for bit; another resumes from its
+        generalized state.
+        """
+        snapshot = getattr(self.backend, "physics_snapshot", None)
+        return {
+            "clip_ids": self.clip_ids.copy(),
+            "start_times": self.start_times.copy(),
+            "steps": self.steps.copy(),
+            "action_history": self.action_history.copy(),
+            "obs": self._obs.copy(),
+            "sim_state": pack_state(self.backend.get_state()),
+            **({"physics": snapshot()} if snapshot is not None else {}),
+        }
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore :meth:`state_dict`; raises ``ValueError`` (nothing changed) on a mismatch."""
+        n, window = self.num_envs, self.config.action_filter_window
+        expected = {
+            "clip_ids": ((n,), "i"),
+            "start_times": ((n,), "f"),
+            "steps": ((n,), "i"),
+            "action_history": ((n, window, 12), "f"),
+            "obs": ((n, self.layout.size), "f"),
+            "sim_state": ((n, STATE_SIZE), "f"),
+        }
+        for key, (shape, kind) in expected.items():
+            value = np.asarray(state.get(key))
+            if value.shape != shape or value.dtype.kind != kind:
+                raise ValueError(f"env state {key}: expected {kind} {shape}, got {value.shape}")
+            if kind == "f" and not np.isfinite(value).all():
+                raise ValueError(f"env state {key} is not finite")
+        clip_ids, steps = np.asarray(state["clip_ids"]), np.asarray(state["steps"])
+        if np.any((clip_ids < 0) | (clip_ids >= len(self.motions))) or np.any(steps < 0):
+            raise ValueError("env state: clip ids or steps out of range")
+        load = getattr(self.backend, "load_physics_snapshot", None)
+        if load is not None and "physics" in state:
+            load(np.asarray(state["physics"]))
+        else:
+            self.backend.set_state(np.arange(n), unpack_state(np.asarray(state["sim_state"])))
+        self.clip_ids[:] = clip_ids
+        self.start_times[:] = state["start_times"]
+        self.steps[:] = steps
+        self.action_history[:] = state["action_history"]
+        self._obs[:] = state["obs"]
 
     def close(self) -> None:
         self.backend.close()

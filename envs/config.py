@@ -128,9 +128,13 @@ class TerminationConfig:
     """End when the CoM is farther than this from the reference CoM (m)."""
     orientation_error: float | None = None
     """End when the base is rotated more than this from the reference (geodesic, rad)."""
+    feet_error: float | None = field(default=None, metadata=NEW_SWITCH)
+    """End when the mean foot distance from the reference feet exceeds this (m): the
+    end-effector bound of DeepMimic-style tracking, for clips whose body the policy follows
+    while its feet drift (fast gaits)."""
 
     def __post_init__(self) -> None:
-        for name in ("com_error", "orientation_error"):
+        for name in ("com_error", "orientation_error", "feet_error"):
             value = getattr(self, name)
             require(
                 value is None or (math.isfinite(value) and value > 0),
@@ -139,7 +143,7 @@ class TerminationConfig:
 
     @property
     def active(self) -> bool:
-        return self.com_error is not None or self.orientation_error is not None
+        return any(v is not None for v in (self.com_error, self.orientation_error, self.feet_error))
 
 
 @dataclass(frozen=True)

@@ -68,10 +68,17 @@ class Cell:
 
 
 def variant_config(
-    experiment: Experiment, variant_name: str, preset_: Preset, seed: int, backend: str
+    experiment: Experiment,
+    variant_name: str,
+    preset_: Preset,
+    seed: int,
+    backend: str,
+    recipe: str = "paper",
 ) -> TrainConfig:
     variant = next(v for v in experiment.variants if v.name == variant_name)
     data = {"clips": preset_.clip_set("train"), "iterations": preset_.iterations}
+    if recipe != "paper":  # the paper's configs (and hashes) stay as they were
+        data["recipe"] = recipe
     overrides = {**dict(preset_.overrides), **dict(variant.overrides)}
     overrides.update({"seed": seed, "backend": backend})
     return train_config(data, overrides)
@@ -83,8 +90,10 @@ def expand(
     seeds: int | None = None,
     backend: str = "mujoco",
     frictions: tuple[float, ...] | None = None,
+    recipe: str = "paper",
 ) -> list[Cell]:
-    """The cells of experiment ``name`` (or ``all``) under a preset, merged by config."""
+    """The cells of experiment ``name`` (or ``all``) under a preset and a training recipe,
+    merged by config."""
     p = preset(preset_name)
     seeds = seeds or p.seeds
     installed = [b for b, ok in available_backends().items() if ok]
@@ -95,7 +104,9 @@ def expand(
         for train_backend in train_backends:
             for variant in experiment.variants:
                 for seed in range(seeds):
-                    config = variant_config(experiment, variant.name, p, seed, train_backend)
+                    config = variant_config(
+                        experiment, variant.name, p, seed, train_backend, recipe
+                    )
                     key = config_hash(config)
                     entry = merged.setdefault(
                         key, {"config": config, "seed": seed, "labels": [], "evals": []}

@@ -64,9 +64,14 @@ class RunRequest:
     """Replaces the friction grid of evaluations that set explicit frictions."""
     heartbeat_s: int = DEFAULT_HEARTBEAT_S
     """Seconds between a worker's heartbeats; every worker of a grid must use the same."""
+    recipe: str = "paper"
+    """The training recipe every cell starts from (:mod:`quadmimic.agents.recipes`); a
+    variant's own keys (an ablation's switch) win over it."""
 
     def worker_args(self) -> list[str]:
         args = [self.experiment, "--preset", self.preset, "--backend", self.backend]
+        if self.recipe != "paper":
+            args += ["--recipe", self.recipe]
         if self.seeds:
             args += ["--seeds", str(self.seeds)]
         if self.storage:
@@ -76,9 +81,13 @@ class RunRequest:
         return [*args, "--heartbeat", str(self.heartbeat_s)]
 
 
-def grid_name(experiment: str, preset: str, seeds: int, backend: str, frictions=None) -> str:
+def grid_name(
+    experiment: str, preset: str, seeds: int, backend: str, frictions=None, recipe: str = "paper"
+) -> str:
     name = f"quadmimic/{experiment}/{preset}/seeds{seeds}/{backend}"
-    return name + (f"/mu{'_'.join(f'{f:g}' for f in frictions)}" if frictions else "")
+    name += f"/mu{'_'.join(f'{f:g}' for f in frictions)}" if frictions else ""
+    # The paper recipe keeps the names grids had before recipes existed.
+    return name + (f"/recipe-{recipe}" if recipe != "paper" else "")
 
 
 def expected_cost(cell: Cell) -> float:
@@ -172,9 +181,23 @@ def work_grid(
 def prepare(request: RunRequest) -> tuple[list[Cell], optuna.Study]:
     """The request's cells, and its grid in the storage (created or extended)."""
     seeds = request.seeds or preset(request.preset).seeds
-    cells = expand(request.experiment, request.preset, seeds, request.backend, request.frictions)
+    cells = expand(
+        request.experiment,
+        request.preset,
+        seeds,
+        request.backend,
+        request.frictions,
+        recipe=request.recipe,
+    )
     storage = open_storage(request.storage, request.heartbeat_s)
-    name = grid_name(request.experiment, request.preset, seeds, request.backend, request.frictions)
+    name = grid_name(
+        request.experiment,
+        request.preset,
+        seeds,
+        request.backend,
+        request.frictions,
+        recipe=request.recipe,
+    )
     return cells, create_grid(storage, name, cells)
 
 

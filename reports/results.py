@@ -69,11 +69,14 @@ def load_rollout(path: Path) -> dict:
     return out
 
 
-def load_cells(experiment: str, preset_name: str, root: Path | None = None) -> list[CellResult]:
-    """Every stored cell of ``experiment`` under ``preset_name`` (any number of seeds)."""
+def load_cells(
+    experiment: str, preset_name: str, root: Path | None = None, recipe: str = "paper"
+) -> list[CellResult]:
+    """Every stored cell of ``experiment`` under ``preset_name`` and ``recipe`` (any number
+    of seeds)."""
     root = Path(root or runs_dir())
     out = []
-    for cell in expand(experiment, preset_name, seeds=MAX_SEEDS):
+    for cell in expand(experiment, preset_name, seeds=MAX_SEEDS, recipe=recipe):
         run = RunDirectory(root / cell.key)
         if not run.exists():
             continue
@@ -102,25 +105,25 @@ def load_cells(experiment: str, preset_name: str, root: Path | None = None) -> l
 
 
 def presets_with_results(
-    experiment: str, root: Path | None = None, complete: bool = False
+    experiment: str, root: Path | None = None, complete: bool = False, recipe: str = "paper"
 ) -> list[str]:
     """Presets for which ``experiment`` has a finished run (``complete``: for every variant),
     largest first."""
     found = []
     for name in reversed(list(PRESETS)):
         if complete:
-            ok = _complete(experiment, name, root)
+            ok = _complete(experiment, name, root, recipe)
         else:
-            ok = any(c.finished for c in load_cells(experiment, name, root))
+            ok = any(c.finished for c in load_cells(experiment, name, root, recipe))
         if ok:
             found.append(name)
     return found
 
 
-def _complete(experiment: str, preset_name: str, root: Path | None) -> bool:
+def _complete(experiment: str, preset_name: str, root: Path | None, recipe: str) -> bool:
     """Seed 0 of every cell trained and every evaluation the experiment asks for stored."""
     root = Path(root or runs_dir())
-    for cell in expand(experiment, preset_name, seeds=1):
+    for cell in expand(experiment, preset_name, seeds=1, recipe=recipe):
         run = RunDirectory(root / cell.key)
         if not run.is_finished():
             return False
@@ -131,10 +134,14 @@ def _complete(experiment: str, preset_name: str, root: Path | None) -> bool:
     return True
 
 
-def experiments_with_results(root: Path | None = None) -> list[str]:
-    """Experiments whose every variant has a finished run under some preset.
+def experiments_with_results(root: Path | None = None, recipe: str = "paper") -> list[str]:
+    """Experiments whose every variant has a finished run of ``recipe`` under some preset.
 
     A run shared with another experiment (the baseline is in most of them) does not make an
     experiment appear on its own.
     """
-    return [name for name in EXPERIMENTS if presets_with_results(name, root, complete=True)]
+    return [
+        name
+        for name in EXPERIMENTS
+        if presets_with_results(name, root, complete=True, recipe=recipe)
+    ]

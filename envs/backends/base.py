@@ -42,6 +42,21 @@ class PhysicsBackend(Protocol):
         """Release engine resources."""
 
 
+class ExactStateBackend(Protocol):
+    """A backend whose whole simulator state fits in one array (optional).
+
+    :meth:`~quadmimic.envs.batched_env.BatchedImitationEnv.state_dict` uses it to make a
+    resumed run step exactly as the uninterrupted one; a backend without it resumes from its
+    :class:`SimState`, the same robot state up to rounding and the engine's hidden caches.
+    """
+
+    def physics_snapshot(self) -> np.ndarray:
+        """A copy of every env's full simulator state, (N, nstate) float64."""
+
+    def load_physics_snapshot(self, snapshot: np.ndarray) -> None:
+        """Restore what :meth:`physics_snapshot` returned."""
+
+
 @dataclass(frozen=True)
 class BackendParams:
     """Simulation settings every backend honours: :class:`~quadmimic.envs.config.SimConfig`'s

@@ -88,6 +88,19 @@ class MujocoBackend:
             joint_vel=qvel[:, 6:].copy(),
         )
 
+    def physics_snapshot(self) -> np.ndarray:
+        """Every env's mjSTATE_FULLPHYSICS row (time, qpos, qvel): all ``rollout`` starts from."""
+        return self._state.copy()
+
+    def load_physics_snapshot(self, snapshot: np.ndarray) -> None:
+        snapshot = np.asarray(snapshot, dtype=np.float64)
+        if snapshot.shape != self._state.shape or not np.isfinite(snapshot).all():
+            raise ValueError(
+                f"a MuJoCo snapshot must be finite, of shape {self._state.shape}, "
+                f"got {snapshot.shape}"
+            )
+        self._state[:] = snapshot
+
     # -- stepping ----------------------------------------------------------------------------
     def step(self, targets: np.ndarray) -> StepContacts:
         self._control[:] = targets[:, None, :]

@@ -25,6 +25,7 @@ from quadmimic.agents.checkpoint import (
     load_checkpoint,
     policy_spaces,
 )
+from quadmimic.agents.checkpoint import restore_training as trainer_restore
 from quadmimic.agents.config import train_config
 from quadmimic.agents.ppo import deterministic_policy
 from quadmimic.agents.run_dir import RunDirectory, RunError
@@ -55,11 +56,26 @@ def _sb3_restore_latest(run, config, venv, sampler, owner):
         owner.start_sampler.load_state_dict(state["start_sampler"])
     owner.rng = np.random.default_rng()
     owner.rng.bit_generator.state = state["env_rng"]
+    _sb3_restore_episodes(path, model, owner)
     torch_state = np.frombuffer(base64.b64decode(state["torch_rng"]), dtype=np.uint8)
     torch.set_rng_state(torch.from_numpy(torch_state.copy()))
     keys = state["numpy_global_rng"]
     np.random.set_state((keys[0], np.asarray(keys[1], dtype=np.uint32), *keys[2:]))
     return model, Checkpoint(iteration, path, state)
+
+
+def _sb3_restore_episodes(path, model, owner):
+    """The running episodes, read here without the loader under test."""
+    with np.load(path / "env_state.npz") as data:
+        arrays = {key: data[key] for key in data.files}
+    part = {
+        p: {k.split("/", 1)[1]: v for k, v in arrays.items() if k.startswith(p + "/")}
+        for p in ("env", "episode", "sb3")
+    }
+    owner.load_state_dict(part["env"])
+    model.get_env().venv.load_episode_state(part["episode"])
+    model._last_obs = part["sb3"]["last_obs"]
+    model._last_episode_starts = part["sb3"]["last_episode_starts"]
 
 
 def _sb3_load_policy(checkpoint):
@@ -99,6 +115,31 @@ def test_resume_is_byte_identical_to_the_ppo_load_path(base, resumed, tmp_path, 
     metrics, evals = tables(resumed)
     assert metrics["iteration"].tolist() == [1, 2, 3, 4]
     assert {"eval/final.csv", "eval/training/iter_000004.csv"} <= set(evals)
+
+
+def test_a_resumed_run_is_the_uninterrupted_run(base, resumed):
+    """The episodes running at the checkpoint continue: every table but the clock's equal."""
+    assert_same_tables(base, resumed)
+
+
+def test_env_state_refuses_foreign_arrays(base, tmp_path):
+    run = copy_run(base, tmp_path / "run", keep_up_to=2)
+    path = run / "checkpoints" / "iter_000002" / "env_state.npz"
+    with np.load(path) as data:
+        arrays = {key: data[key] for key in data.files}
+    np.savez(path, **arrays, extra=np.array(["x"]))
+    with pytest.raises(CheckpointError, match="unexpected array 'extra'"):
+        load_checkpoint(RunDirectory(run), 2)
+    arrays["env/steps"] = arrays["env/steps"][:1]
+    np.savez(path, **arrays)
+    config, checkpoint = tiny_config(), load_checkpoint(RunDirectory(run), 2)
+    venv, sampler, batched = training_env(config)
+    before = batched.state_dict()
+    with pytest.raises(CheckpointError, match=r"env_state\.npz: env state steps"):
+        trainer_restore(checkpoint, venv, sampler, batched, config)
+    after = batched.state_dict()
+    assert all(np.array_equal(before[k], after[k]) for k in before)  # nothing changed
+    venv.close()
 
 
 def test_a_checkpoint_from_before_resumes_the_same(base, resumed, tmp_path):

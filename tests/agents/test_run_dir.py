@@ -73,6 +73,7 @@ def test_the_run_contract_status_final_evaluation_and_lock(tmp_path):
     with run.lock():
         assert (tmp_path / "runs" / ".locks" / "abc.lock").exists()
 
+
 def test_resume_at_keeps_whole_rows_and_rebuilds_damaged_ones_from_the_copy(tmp_path):
     table = MetricsTable(tmp_path / "metrics.csv", ["iteration", "x"])
     table.ensure()

@@ -106,6 +106,21 @@ def test_an_orientation_error_beyond_the_bound_terminates(motions):
     env.close()
 
 
+@pytest.mark.parametrize(("bound", "ends"), [(0.5, False), (0.3, True)])
+def test_a_feet_error_beyond_the_bound_terminates(motions, bound, ends):
+    """The whole robot 0.4 m beside its clip: every foot is 0.4 m off."""
+    config = override(TaskConfig(), {"termination.feet_error": bound})
+    env = make("a1_imitation", motions, num_envs=1, config=config, seed=0)
+    env.reset(clip_ids=[0], start_times=[1.0])
+    state = env.backend.get_state()
+    state.base_pos = state.base_pos + np.array([0.0, 0.4, 0.0])
+    env.backend.set_state(np.array([0]), state)
+    result = env.step(np.zeros((1, 12)))
+    assert result.info["feet_error"][0] == pytest.approx(0.4, abs=0.03)
+    assert bool(result.terminated[0]) is ends
+    env.close()
+
+
 def test_without_bounds_the_same_offset_survives(motions):
     env = make("a1_imitation", motions, num_envs=1, seed=0)
     env.reset(clip_ids=[0], start_times=[1.0])
