@@ -12,6 +12,14 @@ config file) wins over the recipe's.
 policies met the CoM and orientation thresholds of ``tracked`` on most clips while the mean
 foot distance sat just above its 0.1 m; 0.15 of a 1.35 maximum gave the feet too little
 pull.
+
+``num_envs`` 200 with ``ppo.batch_size`` 1600 and ``eval.interval`` 100 instead of 100, 800
+and 200: twice the samples per update in the same number of minibatches (4), so each
+gradient step averages over twice as many episodes of as many clips, at the same learner cost
+per env step; AMS still reclassifies the clips after the same number of env steps as the
+paper's K = 200 (100 iterations of 6,400 samples). With 100 envs the tracked-clip count
+peaked at 18 of 19 within 30 min in two seeds; with 200 it reached 19 in both (README).
+The larger batch of PPO at scale: rsl_rl and mjlab train with thousands of envs.
 """
 
 from __future__ import annotations
@@ -30,6 +38,9 @@ TRACKING: Mapping[str, Any] = MappingProxyType(
         "task.start_sampling.mode": "adaptive",
         "sampler.success": "tracked",
         "task.reward.feet_weight": 0.6,
+        "num_envs": 200,
+        "ppo.batch_size": 1600,
+        "eval.interval": 100,
     }
 )
 
@@ -49,6 +60,7 @@ LEVERS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
         "adaptive_start": {"task.start_sampling.mode": "uniform"},
         "ams_on_tracked": {"sampler.success": "survived"},
         "feet_weight": {"task.reward.feet_weight": 0.15},
+        "batch_200_envs": {"num_envs": 100, "ppo.batch_size": 800, "eval.interval": 200},
     }
 )
 
