@@ -241,6 +241,14 @@ def load_policy(checkpoint: Checkpoint):
     mean = var = None
     if checkpoint.obs_norm is not None:
         mean, var, _ = checkpoint.obs_norm
+    elif checkpoint.config.ppo.normalize_observations:
+        # The policy was trained on normalised observations: raw ones give it other inputs
+        # and a wrong evaluation with exit status 0.
+        raise CheckpointError(
+            f"{checkpoint.path / 'obs_norm.npz'} is missing; this run normalises its "
+            "observations (ppo.normalize_observations), so its policy cannot be evaluated "
+            "without them"
+        )
     model = types.SimpleNamespace(policy=policy, action_space=policy.action_space)
     return deterministic_policy(model, mean, var)
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from quadmimic.agents.recipes import RECIPES, recipe_overrides
+from quadmimic.assets.validation import bounded, check_fields
 from quadmimic.envs.config import (
     NEW_SWITCH,
     ConfigError,
@@ -34,51 +35,76 @@ from quadmimic.envs.config import (
 from quadmimic.envs.registry import ENVIRONMENTS, default_config
 from quadmimic.envs.sampling import SamplerConfig
 
+# The bounds of the run's numbers, each with why (printed in the error a bad value raises).
+MAX_NUM_ENVS = 16384
+"""Envs of one batch: memory (each holds a physics model and its observation history)."""
+MAX_LAYER_SIZE = 4096
+"""Units of a hidden layer: a 4096² layer is 16.8 M weights, 64 MB with its Adam state."""
+MAX_LAYERS = 16
+"""Hidden layers: deeper MLPs do not train with PPO's few gradient steps."""
+MAX_SAMPLES_PER_ITERATION = 1 << 20
+"""ppo.n_steps × num_envs: the rollout buffer holds every sample's observation (GBs)."""
+MAX_ITERATIONS = 10_000_000
+"""Policy iterations: 2,000 is the paper's budget; 10 M is years on this machine."""
+_UNIT_RATE = bounded(0.0, 1.0, "a rate or ratio: above 1 every update diverges", lo_open=True)
+_ITERATIONS = bounded(1, MAX_ITERATIONS, "iterations: 10 M is years on this machine")
+
 
 @dataclass(frozen=True)
 class PPOConfig:
     """stable-baselines3's PPO as this suite trains it. The paper fixes the networks, the
     entropy coefficient and 100 envs at 50 Hz; the rest are the suite's choices."""
 
-    net_arch: tuple[int, ...] = (256, 256)
+    net_arch: tuple[int, ...] = field(
+        default=(256, 256), metadata=bounded(1, MAX_LAYER_SIZE, "units per layer: memory")
+    )
     """Hidden layers of the policy and of the value network, two separate networks (paper)."""
     activation: Literal["leaky_relu", "tanh", "relu", "elu"] = "leaky_relu"
     """Hidden-layer activation (paper: LeakyReLU)."""
-    n_steps: int = 32
+    n_steps: int = field(default=32, metadata=bounded(2, 4096, "GAE needs a next value; memory"))
     """Steps per env and iteration: 32 x 100 envs = 3,200 samples per update, so the policy
     is updated many times per 500-step episode (GAE bootstraps across the cut)."""
-    batch_size: int = 800
+    batch_size: int = field(
+        default=800, metadata=bounded(1, MAX_SAMPLES_PER_ITERATION, "samples: memory")
+    )
     """Minibatch size: 4 minibatches per iteration. Few, large minibatches keep the learner's
     cost per env step small beside the rollout's on a CPU (README: ``bench perf learn``)."""
-    n_epochs: int = 5
+    n_epochs: int = field(default=5, metadata=bounded(1, 100, "passes: more overfits a batch"))
     """Passes over each iteration's samples: 20 gradient steps per iteration, not SB3's
     default 10 epochs of 64-sample minibatches, whose learner would dominate the wall time."""
-    learning_rate: float = 3e-4
+    learning_rate: float = field(default=3e-4, metadata=_UNIT_RATE)
     """Adam step size, the common PPO value; with ``adaptive_kl`` the first update's rate."""
     learning_rate_schedule: Literal["constant", "adaptive_kl"] = "adaptive_kl"
     """``adaptive_kl``: the rate follows each update's KL (rsl_rl's rule, all of it in
     :class:`~quadmimic.agents.ppo.AdaptiveKLRate`), because with a constant rate the KL of an
     update grows as the policy's σ shrinks late in training; ``constant``: SB3's fixed rate."""
-    desired_kl: float = 0.01
+    desired_kl: float = field(default=0.01, metadata=_UNIT_RATE)
     """The KL per update that ``adaptive_kl`` steers to (rsl_rl's default)."""
-    gamma: float = 0.95
+    gamma: float = field(default=0.95, metadata=bounded(0.0, 1.0, "a discount", lo_open=True))
     """Discount: a horizon of about 20 control steps (0.4 s) is enough for a dense per-step
     tracking reward. A common imitation value, not tuned here."""
-    gae_lambda: float = 0.95
+    gae_lambda: float = field(default=0.95, metadata=bounded(0.0, 1.0, "GAE λ", lo_open=True))
     """GAE λ, the common PPO value; not tuned here."""
-    clip_range: float = 0.2
+    clip_range: float = field(default=0.2, metadata=_UNIT_RATE)
     """PPO's ratio clip, the common value; not tuned here."""
-    ent_coef: float = 1e-4
+    ent_coef: float = field(
+        default=1e-4, metadata=bounded(0.0, 1.0, "above 1 the entropy outweighs the return")
+    )
     """Entropy bonus (paper)."""
-    vf_coef: float = 0.5
+    vf_coef: float = field(default=0.5, metadata=bounded(0.0, 10.0, "the value loss's weight"))
     """Weight of the value loss (SB3's default; the two networks share only the optimizer)."""
-    max_grad_norm: float = 1.0
+    max_grad_norm: float = field(
+        default=1.0, metadata=bounded(0.0, 1e3, "a gradient clip", lo_open=True)
+    )
     """Gradient norm clip: bounds an update whose minibatch is dominated by a few large
     errors (falls)."""
-    log_std_init: float = -1.0
+    log_std_init: float = field(
+        default=-1.0,
+        metadata=bounded(-10.0, 2.0, "σ from 4.5e-5 to 7.4 rad: beyond, exp overflows or dies"),
+    )
     """Initial log σ of the Gaussian policy: σ = e⁻¹ ≈ 0.37 rad, exploration on the scale of
     the joint ranges without saturating at their bounds. Not tuned here."""
-    target_kl: float | None = None
+    target_kl: float | None = field(default=None, metadata=_UNIT_RATE)
     """SB3's early stop of an update's epochs at this KL; None: off, ``adaptive_kl`` already
     steers the KL through the rate."""
     normalize_observations: bool = True
@@ -86,23 +112,11 @@ class PPOConfig:
     the origin frame and the joint velocities differ by orders of magnitude."""
 
     def __post_init__(self) -> None:
+        check_fields(self, "ppo.")
         require(
-            len(self.net_arch) >= 1 and all(n >= 1 for n in self.net_arch),
-            f"ppo.net_arch must be positive layer sizes, got {self.net_arch}",
+            1 <= len(self.net_arch) <= MAX_LAYERS,
+            f"ppo.net_arch must have 1 to {MAX_LAYERS} layers, got {self.net_arch}",
         )
-        for name in ("n_steps", "batch_size", "n_epochs"):
-            require(getattr(self, name) >= 1, f"ppo.{name} must be >= 1")
-        require(self.n_steps >= 2, "ppo.n_steps must be >= 2 (GAE needs a next value)")
-        for name in ("learning_rate", "clip_range", "max_grad_norm"):
-            value = getattr(self, name)
-            require(math.isfinite(value) and value > 0, f"ppo.{name} must be > 0, got {value}")
-        for name in ("gamma", "gae_lambda"):
-            value = getattr(self, name)
-            require(0.0 < value <= 1.0, f"ppo.{name} must be in (0, 1], got {value}")
-        require(self.ent_coef >= 0 and self.vf_coef >= 0, "ppo.ent_coef/vf_coef must be >= 0")
-        require(math.isfinite(self.log_std_init), "ppo.log_std_init must be finite")
-        require(self.target_kl is None or self.target_kl > 0, "ppo.target_kl must be > 0 or None")
-        require(self.desired_kl > 0, f"ppo.desired_kl must be > 0, got {self.desired_kl}")
 
 
 @dataclass(frozen=True)
@@ -116,25 +130,28 @@ class EvalConfig:
     contact-only termination a policy that stands still "survives" a walking clip.
     """
 
-    interval: int = 200
+    interval: int = field(default=200, metadata=_ITERATIONS)
     """Iterations between full-set evaluations: AMS's K (paper: 200)."""
-    com_threshold: float = 0.1
+    com_threshold: float = field(
+        default=0.1, metadata=bounded(0.0, 10.0, "m: farther is lost", lo_open=True)
+    )
     """Tracked: mean CoM distance under this (m), a tenth of the distance a 1 m/s clip covers
     per second, while a policy that stays behind is off by metres."""
-    orientation_threshold: float = 0.3
+    orientation_threshold: float = field(
+        default=0.3, metadata=bounded(0.0, math.pi, "rad: a rotation is at most π", lo_open=True)
+    )
     """Tracked: mean geodesic angle of the base under this (rad, about 17°): loose for a policy
     that follows a turn a little late, tight against one that does not turn at all."""
-    feet_threshold: float = 0.1
+    feet_threshold: float = field(
+        default=0.1, metadata=bounded(0.0, 10.0, "m: farther is lost", lo_open=True)
+    )
     """Tracked: mean foot distance under this (m), half the stride of a 0.5 m/s trot."""
-    max_envs: int = 128
+    max_envs: int = field(default=128, metadata=bounded(1, MAX_NUM_ENVS, "envs: memory"))
     """Envs stepped at once; more clips run in waves. Covers the smoke and nightly sets in one
     wave and bounds memory for the paper's 701 clips."""
 
     def __post_init__(self) -> None:
-        require(self.interval >= 1, f"eval.interval must be >= 1, got {self.interval}")
-        for name in ("com_threshold", "orientation_threshold", "feet_threshold"):
-            require(getattr(self, name) > 0, f"eval.{name} must be > 0")
-        require(self.max_envs >= 1, "eval.max_envs must be >= 1")
+        check_fields(self, "eval.")
 
 
 @dataclass(frozen=True)
@@ -152,16 +169,16 @@ class TrainConfig:
     701 clips by default; presets name smaller sets."""
     backend: str = "mujoco"
     """Physics engine to train on: MuJoCo steps the whole batch in one call on a thread pool."""
-    num_envs: int = 100
+    num_envs: int = field(default=100, metadata=bounded(1, MAX_NUM_ENVS, "envs: memory"))
     """Envs stepped together (paper: 100)."""
-    iterations: int = 2000
+    iterations: int = field(default=2000, metadata=_ITERATIONS)
     """Policy iterations (each ``ppo.n_steps`` x ``num_envs`` env steps); presets set theirs."""
-    seed: int = 0
+    seed: int = field(default=0, metadata=bounded(0, 2**32 - 1, "numpy's seeds are uint32"))
     """Seeds the envs, torch and numpy: equal configs train equal runs."""
-    torch_threads: int = 1
+    torch_threads: int = field(default=1, metadata=bounded(1, 256, "threads"))
     """Torch threads of the learner: the rollout needs the other core (README: a second
     thread does not speed training up end to end)."""
-    checkpoint_every: int = 50
+    checkpoint_every: int = field(default=50, metadata=_ITERATIONS)
     """Iterations between checkpoints: a killed run loses at most this many, and evaluations
     at fractions of the budget pick the checkpoint at or before their iteration."""
     record_clips: tuple[str, ...] = ()
@@ -176,6 +193,7 @@ class TrainConfig:
     """The evaluations during training, and what counts as tracked."""
 
     def __post_init__(self) -> None:
+        check_fields(self, "")
         require(
             self.env in ENVIRONMENTS,
             f"env must be one of {sorted(ENVIRONMENTS)}, got {self.env!r}",
@@ -185,10 +203,11 @@ class TrainConfig:
             f"recipe must be one of {sorted(RECIPES)}, got {self.recipe!r}",
         )
         require(bool(self.clips), "clips must name a clip set")
-        require(self.num_envs >= 1, f"num_envs must be >= 1, got {self.num_envs}")
-        require(self.iterations >= 1, f"iterations must be >= 1, got {self.iterations}")
-        require(self.torch_threads >= 1, "torch_threads must be >= 1")
-        require(self.checkpoint_every >= 1, "checkpoint_every must be >= 1")
+        require(
+            self.steps_per_iteration <= MAX_SAMPLES_PER_ITERATION,
+            f"ppo.n_steps × num_envs ({self.steps_per_iteration}) must be <= "
+            f"{MAX_SAMPLES_PER_ITERATION} (memory: the rollout buffer holds every sample)",
+        )
         require(
             self.ppo.batch_size <= self.ppo.n_steps * self.num_envs,
             f"ppo.batch_size ({self.ppo.batch_size}) exceeds the samples per iteration "

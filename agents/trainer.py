@@ -27,6 +27,7 @@ from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of,
 from quadmimic.agents.progress import Progress
 from quadmimic.agents.run_dir import FINAL_TAG, FINISHED, MetricsTable, RunDirectory, RunError
 from quadmimic.agents.vec_env import ImitationVecEnv
+from quadmimic.assets.motions.quality import require_passing_clips
 from quadmimic.assets.storage import write_atomic
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.registry import make
@@ -42,9 +43,10 @@ class TrainResult:
     metrics: pd.DataFrame
 
 
-def build_training_env(config: TrainConfig):
-    """The clips, the sampler that picks them, the batched env and its SB3 view of a run."""
-    motions = MotionLibrary.from_clip_set(config.clips)
+def build_training_env(config: TrainConfig, motions: MotionLibrary | None = None):
+    """The clips, the sampler that picks them, the batched env and its SB3 view of a run
+    (``motions``: the clips already loaded, else loaded from ``config.clips``)."""
+    motions = motions if motions is not None else MotionLibrary.from_clip_set(config.clips)
     sampler = make_sampler(config.sampler, len(motions))
     batched = make(
         config.env,
@@ -65,9 +67,19 @@ def train(
     progress: bool | None = None,
     on_iteration: Callable[[int, dict[str, Any]], bool] | None = None,
     final_evaluation: bool = True,
+    allow_failing_clips: bool = False,
 ) -> TrainResult:
-    """Train ``config`` in ``run_dir``; ``on_iteration(i, row)`` returning True stops early."""
+    """Train ``config`` in ``run_dir``; ``on_iteration(i, row)`` returning True stops early.
+
+    Clips that fail the quality check (:func:`~quadmimic.assets.motions.quality.check_clip`)
+    raise :class:`~quadmimic.assets.motions.quality.ClipQualityError` before anything is
+    written, unless ``allow_failing_clips``.
+    """
     torch.set_num_threads(config.torch_threads)
+    # Clips first: a refused clip set leaves no run directory behind.
+    motions = MotionLibrary.from_clip_set(config.clips)
+    if not allow_failing_clips:
+        require_passing_clips(motions.clips, config.clips)
     run = RunDirectory(run_dir)
     if resume:
         if not run.exists():
@@ -81,7 +93,7 @@ def train(
         run.initialise(config)
 
     # The clips, the sampler that picks them, and the batched env on the chosen backend.
-    motions, sampler, batched, venv = build_training_env(config)
+    motions, sampler, batched, venv = build_training_env(config, motions)
     evaluator = ClipEvaluator(motions, config.task, config.eval, backend=config.backend)
 
     metrics = MetricsTable(run.metrics_path, metric_columns(REWARD_TERMS, tuple(sampler.stats())))
@@ -171,6 +183,7 @@ def train_to_finish(
     run_dir: Path | str,
     progress: bool | None = False,
     on_iteration: Callable[[int, dict[str, Any]], bool] | None = None,
+    allow_failing_clips: bool = False,
 ) -> bool:
     """Train ``config`` in ``run_dir`` unless that run finished already: a new run starts, a
     partial one resumes from its last checkpoint. Returns whether it trained.
@@ -181,5 +194,12 @@ def train_to_finish(
     run = RunDirectory(run_dir)
     if run.is_finished():
         return False
-    train(config, run.path, resume=run.exists(), progress=progress, on_iteration=on_iteration)
+    train(
+        config,
+        run.path,
+        resume=run.exists(),
+        progress=progress,
+        on_iteration=on_iteration,
+        allow_failing_clips=allow_failing_clips,
+    )
     return True

@@ -38,7 +38,13 @@ def _train(args: argparse.Namespace) -> int:
         config = train_config(base, overrides)
         path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
     print(f"run: {path}")
-    result = train(config, path, resume=bool(args.resume), progress=None)
+    result = train(
+        config,
+        path,
+        resume=bool(args.resume),
+        progress=None,
+        allow_failing_clips=args.allow_failing_clips,
+    )
     write_recordings(result.run)  # of the clips config.record_clips names, if any
     final = result.run.eval_path(FINAL_TAG)
     if final.exists():
@@ -117,6 +123,11 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     train.add_argument("--clips", help="clip set: dataset name, clip dir/file, or trot|stand")
     train.add_argument("--run-dir", help="where to write (default: runs/train-<config hash>)")
     train.add_argument("--resume", metavar="RUN", help="continue RUN from its last checkpoint")
+    train.add_argument(
+        "--allow-failing-clips",
+        action="store_true",
+        help="train even on clips that `bench motions check` fails (refused by default)",
+    )
     add_override_option(train)
     train.set_defaults(func=_train)
 

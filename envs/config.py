@@ -16,10 +16,22 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args, get_origin
 
-from quadmimic.assets.validation import NEW_SWITCH, ConfigError, require
+from quadmimic.assets.validation import NEW_SWITCH, ConfigError, bounded, check_fields, require
 from quadmimic.envs.sampling import StartSamplingConfig
 
 PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
+
+# The bounds of the task's numbers, each with why (printed in the error a bad value raises).
+_WEIGHT = bounded(0.0, 1e3, "a reward weight; the paper's are below 1, 1e3 leaves room to sweep")
+_SENSITIVITY = bounded(0.0, 1e4, "1/m² or 1/rad²: 1e4 halves the term at 1 cm, finer than tracking")
+TIMESTEP_BOUND = bounded(1e-4, 0.01, "physics step (s): 10 kHz to 100 Hz; finer never ends a step")
+CONTROL_DT_BOUND = bounded(1e-3, 0.1, "control period (s): 1 kHz to 10 Hz")
+MAX_ACTION_FILTER_WINDOW = 50
+"""Control steps averaged at most: 50 steps = 1 s at 50 Hz; a longer filter is no policy."""
+MAX_EPISODE_LENGTH_S = 3600.0
+"""An hour: the longest clip is 40 s, and the step counters must stay small integers."""
+MAX_REFERENCE_OFFSET_S = 10.0
+"""Seconds of look-ahead or look-behind: the paper's window is ±1 s, a clip lasts 10 s."""
 
 
 @dataclass(frozen=True)
@@ -29,27 +41,23 @@ class RewardConfig:
     Every constant is the paper's; ``bench sweep reward_weights`` searches around them.
     """
 
-    com_weight: float = 0.7
+    com_weight: float = field(default=0.7, metadata=_WEIGHT)
     """w1, the CoM term's weight (paper): the largest, where the body goes is the motion."""
-    orientation_weight: float = 0.5
+    orientation_weight: float = field(default=0.5, metadata=_WEIGHT)
     """w2, the base orientation term's weight (paper)."""
-    feet_weight: float = 0.15
+    feet_weight: float = field(default=0.15, metadata=_WEIGHT)
     """w3, the feet term's weight (paper): the smallest, feet follow the body's path."""
-    com_sensitivity: float = 12.5
+    com_sensitivity: float = field(default=12.5, metadata=_SENSITIVITY)
     """k1 (1/m², paper): the CoM term halves at an error of about 0.24 m."""
-    orientation_sensitivity: float = 20.0
+    orientation_sensitivity: float = field(default=20.0, metadata=_SENSITIVITY)
     """k2 (paper): the orientation term halves at a squared Frobenius error of about 0.035,
     a rotation of about 7.5°."""
-    feet_sensitivity: float = 40.0
+    feet_sensitivity: float = field(default=40.0, metadata=_SENSITIVITY)
     """k3 (1/m², on the sum over the four feet; paper): the feet term halves at 0.017 m², one
     foot 0.13 m off or all four 0.066 m."""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            require(
-                math.isfinite(value) and value >= 0.0, f"reward.{f.name} must be >= 0, got {value}"
-            )
+        check_fields(self, "reward.")
 
     @property
     def maximum(self) -> float:
@@ -60,35 +68,37 @@ class RewardConfig:
 class SimConfig:
     """Physics settings shared by every backend (what each maps to: README, "The robot")."""
 
-    timestep: float = 0.002
+    timestep: float = field(default=0.002, metadata=TIMESTEP_BOUND)
     """Physics step (s), 10 substeps per control step: the coarsest step whose replay of a
     reference stays close to a much finer one (tests/envs/test_timestep.py holds the bounds;
     README the comparison with MuJoCo's default and the paper's 1 kHz)."""
-    control_dt: float = 0.02
+    control_dt: float = field(default=0.02, metadata=CONTROL_DT_BOUND)
     """Control period (s): the paper's 50 Hz policy. A multiple of ``timestep``."""
-    friction: float = 0.8
+    friction: float = field(
+        default=0.8, metadata=bounded(0.0, 10.0, "μ: rubber on concrete is ~1", lo_open=True)
+    )
     """Foot-ground friction μ: the paper trains at 0.8 and evaluates robustness at 0.3 and 1.5."""
-    kp: float = 50.0
+    kp: float = field(
+        default=50.0,
+        metadata=bounded(0.0, 1e4, "N·m/rad: stiffer is unstable at any timestep", lo_open=True),
+    )
     """Position gain of every joint's PD servo (N·m/rad): the policy acts through it. The paper
     does not give its gains; these are the suite's one actuator model for every backend."""
-    kd: float = 2.0
+    kd: float = field(default=2.0, metadata=bounded(0.0, 1e3, "N·m·s/rad: 500x the default"))
     """Damping of the PD servos (N·m·s/rad). Large for the light calves, hence MuJoCo's
     ``implicitfast`` integration."""
-    contact_timeconst: float = 0.005
+    contact_timeconst: float = field(
+        default=0.005, metadata=bounded(0.0, 1.0, "s: a softer contact lets the feet sink")
+    )
     """MuJoCo's contact time constant (solref, s): as stiff as stability allows (it must be
     >= 2 x ``timestep``), so standing feet sink millimetres, not centimetres. PyBullet's
     contact is rigid and ignores it."""
-    num_threads: int = 2
+    num_threads: int = field(default=2, metadata=bounded(1, 256, "threads or processes"))
     """Threads (MuJoCo) or worker processes (PyBullet) that step the batch: one per core
     of the 2-core machine this suite is measured on."""
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            require(math.isfinite(value), f"sim.{f.name} must be finite, got {value}")
-        require(
-            0.0 < self.timestep <= 0.01, f"sim.timestep must be in (0, 0.01], got {self.timestep}"
-        )
+        check_fields(self, "sim.")
         ratio = self.control_dt / self.timestep
         require(
             self.control_dt > 0 and abs(ratio - round(ratio)) < 1e-6,
@@ -124,18 +134,18 @@ class TerminationConfig:
     (anchor height and orientation) do. ``None`` disables a bound.
     """
 
-    com_error: float | None = None
+    com_error: float | None = field(
+        default=None, metadata=bounded(0.0, 100.0, "m: farther is never reached", lo_open=True)
+    )
     """End when the CoM is farther than this from the reference CoM (m)."""
-    orientation_error: float | None = None
+    orientation_error: float | None = field(
+        default=None,
+        metadata=bounded(0.0, math.pi, "rad: a rotation is at most π", lo_open=True),
+    )
     """End when the base is rotated more than this from the reference (geodesic, rad)."""
 
     def __post_init__(self) -> None:
-        for name in ("com_error", "orientation_error"):
-            value = getattr(self, name)
-            require(
-                value is None or (math.isfinite(value) and value > 0),
-                f"termination.{name} must be > 0 or None, got {value}",
-            )
+        check_fields(self, "termination.")
 
     @property
     def active(self) -> bool:
@@ -146,16 +156,26 @@ class TerminationConfig:
 class TaskConfig:
     """The motion-imitation task (paper Sec. III-B)."""
 
-    reference_offsets: tuple[float, ...] = PAPER_REFERENCE_OFFSETS
+    reference_offsets: tuple[float, ...] = field(
+        default=PAPER_REFERENCE_OFFSETS,
+        metadata=bounded(
+            -MAX_REFERENCE_OFFSET_S, MAX_REFERENCE_OFFSET_S, "s: the window is ±1 s (paper)"
+        ),
+    )
     """Times (s) around now at which the observation shows the reference: the paper's past and
     future window, with no current frame; ``(0.0,)`` is the current-frame ablation."""
     action_mode: Literal["nominal", "reference"] = "nominal"
     """``nominal``: actions are offsets from the fixed nominal pose (paper); ``reference``:
     offsets from the reference's joint angles (the action-prior ablation)."""
-    action_filter_window: int = 2
+    action_filter_window: int = field(
+        default=2, metadata=bounded(1, MAX_ACTION_FILTER_WINDOW, "control steps: 50 = 1 s")
+    )
     """Actions averaged over this many control steps before they become PD targets (paper:
     2), which smooths the 50 Hz targets."""
-    episode_length_s: float = 10.0
+    episode_length_s: float = field(
+        default=10.0,
+        metadata=bounded(0.0, MAX_EPISODE_LENGTH_S, "s: at most an hour", lo_open=True),
+    )
     """Length of a training episode (s): the paper's clip length."""
     reference_state_init: bool = True
     """Start a training episode at a random time of its clip with the reference's velocities
@@ -182,6 +202,7 @@ class TaskConfig:
     """Where in its clip a training episode starts (uniform: the paper)."""
 
     def __post_init__(self) -> None:
+        check_fields(self, "")
         require(
             self.observation_frame in ("world", "heading"),
             f"observation_frame must be 'world' or 'heading', got {self.observation_frame!r}",
@@ -204,7 +225,9 @@ class TaskConfig:
             f"action_filter_window must be >= 1, got {self.action_filter_window}",
         )
         require(
-            self.episode_length_s > 0, f"episode_length_s must be > 0, got {self.episode_length_s}"
+            self.max_episode_steps >= 1,
+            f"episode_length_s ({self.episode_length_s}) must last at least one control step "
+            f"(sim.control_dt = {self.sim.control_dt})",
         )
 
     @property
@@ -365,7 +388,8 @@ def _coerce(key: str, hint: Any, value: Any) -> Any:
             return float(value)
         if hint is str:
             return str(value)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
+        # OverflowError: a JSON integer beyond a float (10**400) read as a number.
         if isinstance(exc, ConfigError):
             raise
         raise ConfigError(f"{key}: cannot read {value!r} as {hint}") from exc

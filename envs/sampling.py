@@ -21,7 +21,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 
-from quadmimic.assets.validation import NEW_SWITCH, require
+from quadmimic.assets.validation import NEW_SWITCH, check_fields, require
 
 
 @dataclass(frozen=True)
@@ -45,12 +45,17 @@ class SamplerConfig:
     clip the policy survives by standing still stays in the unsuccessful set."""
 
     def __post_init__(self) -> None:
+        check_fields(self, "sampler.")
         require(
             0.0 <= self.unsuccessful_share <= 1.0,
             f"sampler.unsuccessful_share must be in [0, 1], got {self.unsuccessful_share}",
         )
         require(0.0 <= self.failure_decay < 1.0, "sampler.failure_decay must be in [0, 1)")
-        require(self.min_weight > 0.0, "sampler.min_weight must be > 0")
+        # <= 1: the floor is added to a failure rate in [0, 1]; more makes the draw uniform.
+        require(
+            0.0 < self.min_weight <= 1.0,
+            f"sampler.min_weight must be in (0, 1], got {self.min_weight}",
+        )
         require(
             self.success in ("survived", "tracked"),
             f"sampler.success must be 'survived' or 'tracked', got {self.success!r}",
@@ -77,6 +82,7 @@ class StartSamplingConfig:
     """Share of the probability spread uniformly over all bins, so no moment is starved."""
 
     def __post_init__(self) -> None:
+        check_fields(self, "start_sampling.")
         require(
             self.mode in ("uniform", "adaptive"),
             f"start_sampling.mode must be 'uniform' or 'adaptive', got {self.mode!r}",

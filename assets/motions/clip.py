@@ -24,6 +24,7 @@ import numpy as np
 
 from quadmimic.assets.robot.a1 import JOINT_NAMES
 from quadmimic.assets.storage import write_atomic
+from quadmimic.assets.validation import require_finite_range
 
 CLIP_FORMAT = "quadmimic-clip"
 CLIP_FORMAT_VERSION = 1
@@ -46,6 +47,17 @@ MOTION_TYPES = (
     "imported",
 )
 QUAT_NORM_TOLERANCE = 1e-3
+FPS_RANGE = (1.0, 1000.0)
+"""Frames per second: below 1 Hz no gait is sampled; above 1 kHz is finer than the physics."""
+MIN_FRAMES = 2
+"""A clip must move: one frame has no duration and no velocity, so nothing to track."""
+MAX_FRAMES = 1_000_000
+"""Memory: the motion library keeps every frame with its kinematics (4.6 h at 60 Hz)."""
+MAX_ROOT_DISTANCE = 1e4
+"""Metres from the origin a root may be: no clip walks 10 km, and float32 observations
+lose centimetres beyond it."""
+MAX_JOINT_ANGLE = 2 * math.pi
+"""rad: an angle beyond a full turn is a unit error (degrees saved as radians)."""
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
@@ -80,13 +92,9 @@ class MotionClip:
             self.motion_type in MOTION_TYPES,
             f"unknown motion_type {self.motion_type!r} (known: {', '.join(MOTION_TYPES)})",
         )
-        _check(
-            where,
-            isinstance(self.fps, (int, float))
-            and not isinstance(self.fps, bool)
-            and math.isfinite(self.fps)
-            and self.fps > 0,
-            f"fps must be a positive number, got {self.fps!r}",
+        _check(where, isinstance(self.info, Mapping), "info must be a JSON object")
+        require_finite_range(
+            f"{where}: fps", self.fps, *FPS_RANGE, "Hz: 1 Hz to 1 kHz", error=ClipFormatError
         )
         frames = root_pos.shape[0] if root_pos.ndim == 2 else -1
         for key, arr, width in (
@@ -108,7 +116,22 @@ class MotionClip:
             if bad.any():
                 frame = int(np.argwhere(bad)[0, 0])
                 raise ClipFormatError(f"{where}: {key} has a non-finite value at frame {frame}")
-        _check(where, frames >= 1, "clip has no frames")
+        _check(
+            where,
+            MIN_FRAMES <= frames <= MAX_FRAMES,
+            f"clip has {max(frames, 0)} frames; a clip needs {MIN_FRAMES} to {MAX_FRAMES} "
+            "(one frame has no motion to track)",
+        )
+        for key, arr, limit, why in (
+            ("root_pos", root_pos, MAX_ROOT_DISTANCE, "m from the origin"),
+            ("joint_pos", joint_pos, MAX_JOINT_ANGLE, "rad, one turn: degrees saved as radians?"),
+        ):
+            worst = np.abs(arr).max()
+            if worst > limit:
+                frame = int(np.argwhere(np.abs(arr) == worst)[0, 0])
+                raise ClipFormatError(
+                    f"{where}: {key} is {worst:g} at frame {frame}, beyond ±{limit:g} ({why})"
+                )
         norms = np.linalg.norm(root_quat, axis=1)
         worst = int(np.argmax(np.abs(norms - 1.0)))
         _check(
@@ -139,8 +162,16 @@ def _check(where: str, condition: bool, message: str) -> None:
 
 def _as_array(where: str, key: str, value: Any) -> np.ndarray:
     try:
-        return np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
+        raw = np.asarray(value)
+        # A complex array would silently lose its imaginary part in the float conversion.
+        if raw.dtype.kind == "c":
+            raise ClipFormatError(f"{where}: {key} has complex values; a clip is real numbers")
+        if raw.dtype.kind not in "biuf":
+            raise ClipFormatError(f"{where}: {key} has dtype {raw.dtype}, not numbers")
+        return np.array(raw, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        if isinstance(exc, ClipFormatError):
+            raise
         raise ClipFormatError(f"{where}: {key} is not a numeric array ({exc})") from exc
 
 
@@ -202,8 +233,12 @@ def load_clip(path: str | os.PathLike) -> MotionClip:
         raise ClipFormatError(f"{where}: joint_order differs from {list(JOINT_NAMES)}")
     if meta.get("quat_order") != "wxyz":
         raise ClipFormatError(f"{where}: quat_order must be 'wxyz', got {meta.get('quat_order')!r}")
-    for key in ("root_pos", "root_quat", "joint_pos", "name", "motion_type", "fps"):
-        if key not in contents and key not in meta:
+    # The arrays are entries of the archive, the scalars keys of 'meta'.
+    for key in ("root_pos", "root_quat", "joint_pos"):
+        if key not in contents:
+            raise ClipFormatError(f"{where}: missing {key!r}")
+    for key in ("name", "motion_type", "fps"):
+        if key not in meta:
             raise ClipFormatError(f"{where}: missing {key!r}")
     return MotionClip(
         name=meta["name"],

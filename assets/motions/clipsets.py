@@ -47,7 +47,23 @@ def load_clip_set(spec: str, build: bool = True) -> list[MotionClip]:
         return BUILTIN_SETS[spec]()
     from quadmimic.assets.motions import datasets
 
-    return [load_clip(path) for path in datasets.clip_files(spec, build)]
+    return require_unique_names(
+        spec, [load_clip(path) for path in datasets.clip_files(spec, build)]
+    )
+
+
+def require_unique_names(spec: str, clips: list[MotionClip]) -> list[MotionClip]:
+    """``clips``, unless two share a name: results, samplers and recordings are keyed by it,
+    so one clip's numbers would overwrite the other's."""
+    seen: dict[str, str] = {}
+    for clip in clips:
+        if clip.name in seen:
+            raise ClipFormatError(
+                f"clip set {spec!r}: two clips are named {clip.name!r} "
+                f"({seen[clip.name]} and {clip.source}); clip names must be unique"
+            )
+        seen[clip.name] = clip.source
+    return clips
 
 
 def resolve_clip(spec: str) -> MotionClip:

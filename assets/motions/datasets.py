@@ -356,7 +356,7 @@ def clip_files(name_or_path: str, build: bool = True) -> list[Path]:
     if path.is_dir():
         manifest = _read_json(path / MANIFEST)
         if manifest and isinstance(manifest.get("clips"), list):
-            return [path / c["file"] for c in manifest["clips"]]
+            return [_manifest_file(path, entry) for entry in manifest["clips"]]
         files = sorted(path.glob("*.npz"))
         if not files:
             raise ClipFormatError(f"{path}: no .npz clip files in this directory")
@@ -365,6 +365,24 @@ def clip_files(name_or_path: str, build: bool = True) -> list[Path]:
         f"{name_or_path!r} is neither a dataset (known: {', '.join(DATASETS)}) "
         "nor an existing clip file or directory"
     )
+
+
+def _manifest_file(root: Path, entry: object) -> Path:
+    """The clip file a directory manifest entry names: a file inside ``root``, never beside it.
+
+    A manifest is data from wherever the directory came from: ``../../x.npz`` or an absolute
+    path would read a file the user never pointed at.
+    """
+    file = entry.get("file") if isinstance(entry, dict) else None
+    if not isinstance(file, str) or not file:
+        raise DatasetError(f"{root / MANIFEST}: clip entry {entry!r} has no 'file' name")
+    resolved = (root / file).resolve()
+    if not resolved.is_relative_to(root.resolve()):
+        raise DatasetError(
+            f"{root / MANIFEST}: clip file {file!r} resolves outside {root} ({resolved}); "
+            "a manifest may only name files inside its directory"
+        )
+    return root / file
 
 
 def _motion_type(path: Path) -> str:

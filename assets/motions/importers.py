@@ -39,7 +39,13 @@ from pathlib import Path
 
 import numpy as np
 
-from quadmimic.assets.motions.clip import MOTION_TYPES, ClipFormatError, MotionClip
+from quadmimic.assets.motions.clip import (
+    FPS_RANGE,
+    MAX_ROOT_DISTANCE,
+    MOTION_TYPES,
+    ClipFormatError,
+    MotionClip,
+)
 from quadmimic.assets.motions.retarget import Keypoints, RetargetConfig, retarget_keypoints
 
 FORMATS = ("dog-keypoints", "motion-imitation")
@@ -55,6 +61,10 @@ LAIKAGO_FRAME_WIDTH = 19
 _LAIKAGO_JOINTS = (0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14)  # pybullet joint indices
 _LAIKAGO_HIP_LINKS = (0, 4, 8, 12)
 _LAIKAGO_TOE_LINKS = (3, 7, 11, 15)
+FRAME_DURATION_RANGE = (1.0 / FPS_RANGE[1], 1.0 / FPS_RANGE[0])
+"""s per frame: the clip format's fps range, 1 Hz to 1 kHz."""
+MAX_SOURCE_VALUE = MAX_ROOT_DISTANCE
+"""Any coordinate or angle of a source file: metres from the origin bound everything."""
 
 
 def import_motion(
@@ -129,7 +139,12 @@ def read_trim_points(path: str | os.PathLike) -> tuple[int, int | None]:
     for line in info.read_text(encoding="utf-8").splitlines()[1:]:
         tokens = line.split()
         if len(tokens) >= 2 and tokens[1] == name:
-            frames = [int(t.strip("()")) for t in tokens[2:] if t.startswith("(")]
+            try:
+                frames = [int(t.strip("()")) for t in tokens[2:] if t.startswith("(")]
+            except ValueError as exc:
+                raise ClipFormatError(
+                    f"{info}: row of {name!r}: a trim frame is not an integer"
+                ) from exc
             start = frames[0] if frames else 0
             return start, (frames[1] if len(frames) > 1 else None)
     return 0, None
@@ -177,6 +192,11 @@ def read_dog_keypoints(path: str | os.PathLike) -> Keypoints:
             raise ClipFormatError(f"{path}: line {number}: not a number ({exc})") from exc
         if not all(math.isfinite(v) for v in values):
             raise ClipFormatError(f"{path}: line {number} has a non-finite value")
+        if max(abs(v) for v in values) > MAX_SOURCE_VALUE:
+            raise ClipFormatError(
+                f"{path}: line {number} has a value beyond ±{MAX_SOURCE_VALUE:g} m "
+                "(metres from the origin; is the file in another unit?)"
+            )
         rows.append(values)
     if len(rows) < 2:
         raise ClipFormatError(f"{path}: needs at least 2 frames, found {len(rows)}")
@@ -201,8 +221,17 @@ def _motion_imitation_frames(path: Path) -> tuple[np.ndarray, float, dict]:
     duration = data["FrameDuration"]
     if isinstance(duration, bool) or not isinstance(duration, (int, float)):
         raise ClipFormatError(f"{path}: 'FrameDuration' must be a number, got {duration!r}")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ClipFormatError(f"{path}: 'FrameDuration' must be positive, got {duration!r}")
+    lo, hi = FRAME_DURATION_RANGE
+    # float() of a JSON integer beyond a float raises; such a duration is out of range anyway.
+    try:
+        seconds = float(duration)
+    except OverflowError:
+        seconds = math.inf
+    if not (math.isfinite(seconds) and lo <= seconds <= hi):
+        raise ClipFormatError(
+            f"{path}: 'FrameDuration' must be in [{lo:g}, {hi:g}] s (the clip format's "
+            f"{FPS_RANGE[0]:g} to {FPS_RANGE[1]:g} fps), got {duration!r}"
+        )
     frames = data["Frames"]
     if not isinstance(frames, list) or len(frames) < 2:
         raise ClipFormatError(f"{path}: 'Frames' must be a list of at least 2 frames")
@@ -215,10 +244,18 @@ def _motion_imitation_frames(path: Path) -> tuple[np.ndarray, float, dict]:
             )
         if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in frame):
             raise ClipFormatError(f"{path}: frame {i} has a value that is not a number")
-    array = np.array(frames, dtype=float)
+    try:
+        array = np.array(frames, dtype=float)
+    except OverflowError as exc:  # a JSON integer beyond a float
+        raise ClipFormatError(f"{path}: a frame has a number too large for a float") from exc
     if not np.isfinite(array).all():
         raise ClipFormatError(
             f"{path}: frame {int(np.argwhere(~np.isfinite(array))[0, 0])} has a non-finite value"
+        )
+    if np.abs(array).max() > MAX_SOURCE_VALUE:
+        frame = int(np.argwhere(np.abs(array) > MAX_SOURCE_VALUE)[0, 0])
+        raise ClipFormatError(
+            f"{path}: frame {frame} has a value beyond ±{MAX_SOURCE_VALUE:g} (m or rad)"
         )
     norms = np.linalg.norm(array[:, 3:7], axis=1)
     if (norms < 1e-6).any():

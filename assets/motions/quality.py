@@ -36,7 +36,11 @@ from quadmimic.assets.robot.a1 import (
 )
 from quadmimic.assets.robot.kinematics import forward_kinematics, trunk_corners
 from quadmimic.assets.robot.model import load_robot
-from quadmimic.assets.validation import require_numbers
+from quadmimic.assets.validation import ConfigError, require_numbers
+
+
+class ClipQualityError(ConfigError):
+    """Clips meant for training fail the quality check (a user error: one line, exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -167,6 +171,32 @@ def check_clips(
 ) -> list[ClipQuality]:
     """:func:`check_clip` for each clip, in order (failing clips included)."""
     return [check_clip(clip, thresholds) for clip in clips]
+
+
+def require_passing_clips(
+    clips: Iterable[MotionClip],
+    clip_set: str,
+    thresholds: QualityThresholds | None = None,
+    override_hint: str = "--allow-failing-clips (train(..., allow_failing_clips=True))",
+) -> list[ClipQuality]:
+    """The quality of every clip; :class:`ClipQualityError` if any fails.
+
+    Training on a clip the check fails (a root 1e30 m up, a foot through the ground) gives a
+    policy and numbers that mean nothing, with exit status 0; this refuses it up front. The
+    message names the first failing clip and its failed checks, how many others fail, and
+    how to train anyway.
+    """
+    results = check_clips(clips, thresholds)
+    failed = [r for r in results if not r.passed]
+    if failed:
+        first = failed[0]
+        others = f"; {len(failed) - 1} more of {len(results)} clips fail" if len(failed) > 1 else ""
+        raise ClipQualityError(
+            f"clip set {clip_set!r}: clip {first.name!r} fails the quality check "
+            f"({'; '.join(first.failures)}){others} (bench motions check {clip_set} lists "
+            f"them); to train on failing clips anyway pass {override_hint}"
+        )
+    return results
 
 
 _COLUMNS = (

@@ -9,6 +9,7 @@ Rerun recordings both read the file through it.
 from __future__ import annotations
 
 import functools
+import math
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -17,6 +18,19 @@ from pathlib import Path
 import numpy as np
 
 from quadmimic.assets.robot.rotations import rpy_to_matrix
+from quadmimic.assets.validation import ConfigError
+
+# Bounds of the numbers a URDF gives, each with why (the A1's own values sit far inside).
+MAX_LINK_MASS = 1e3
+"""kg: the A1 weighs 12 kg; a tonne is a unit error (g for kg)."""
+MAX_LENGTH = 100.0
+"""m: any offset, centre of mass or radius of a legged robot's link is well below."""
+MAX_INERTIA = 1e3
+"""kg·m²: the A1's trunk has 0.02; a tonne at 1 m has 1e3."""
+MAX_JOINT_LIMIT = 4 * math.pi
+"""rad: two turns either way; more is a unit error (degrees)."""
+MAX_EFFORT = 1e4
+"""N·m: the A1's motors give 33.5."""
 
 A1_URDF_ENV = "QUADMIMIC_A1_URDF"
 
@@ -48,8 +62,9 @@ def a1_urdf_path() -> Path:
     return path
 
 
-class URDFError(ValueError):
-    """The URDF does not describe a four-legged robot with the A1's joint structure."""
+class URDFError(ConfigError):
+    """The URDF does not describe a four-legged robot with the A1's joint structure, or one
+    of its numbers is not finite or outside its physical range."""
 
 
 @dataclass(frozen=True)
@@ -85,15 +100,38 @@ class UrdfJoint:
     effort: float
 
 
-def _vec(text: str | None, default: str = "0 0 0") -> np.ndarray:
-    return np.array([float(v) for v in (text or default).split()])
+def _vec(text: str | None, default: str = "0 0 0", where: str = "a vector") -> np.ndarray:
+    try:
+        values = np.array([float(v) for v in (text or default).split()])
+    except ValueError as exc:
+        raise URDFError(f"{where}: not numbers: {text!r}") from exc
+    if values.shape != (3,) or not np.isfinite(values).all() or np.abs(values).max() > 1e6:
+        raise URDFError(f"{where} must be 3 finite numbers, got {text!r}")
+    return values
 
 
-def _origin(element) -> tuple[np.ndarray, np.ndarray]:
+def _number(element, attribute: str, default: str | None, where: str) -> float:
+    text = element.get(attribute, default) if element is not None else default
+    try:
+        return float(text)
+    except (TypeError, ValueError) as exc:
+        raise URDFError(f"{where}: {attribute}={text!r} is not a number") from exc
+
+
+def _bounded(where: str, value: float, lo: float, hi: float, why: str) -> float:
+    # NaN fails both comparisons, so a NaN mass is refused like a negative one.
+    if not (lo <= value <= hi):
+        raise URDFError(f"{where} must be finite and in [{lo:g}, {hi:g}] ({why}), got {value}")
+    return value
+
+
+def _origin(element, where: str = "origin") -> tuple[np.ndarray, np.ndarray]:
     origin = element.find("origin")
     if origin is None:
         return np.zeros(3), np.zeros(3)
-    return _vec(origin.get("xyz")), _vec(origin.get("rpy"))
+    return _vec(origin.get("xyz"), where=f"{where} xyz"), _vec(
+        origin.get("rpy"), where=f"{where} rpy"
+    )
 
 
 def _visuals(link, directory: Path) -> tuple[UrdfVisual, ...]:
@@ -102,8 +140,8 @@ def _visuals(link, directory: Path) -> tuple[UrdfVisual, ...]:
         mesh = visual.find("geometry/mesh")
         if mesh is None:
             continue
-        xyz, rpy = _origin(visual)
-        scale = _vec(mesh.get("scale"), "1 1 1")
+        xyz, rpy = _origin(visual, f"{directory}: visual")
+        scale = _vec(mesh.get("scale"), "1 1 1", f"{directory}: visual scale")
         visuals.append(UrdfVisual(directory / mesh.get("filename"), xyz, rpy, scale))
     return tuple(visuals)
 
@@ -121,22 +159,51 @@ def parse_urdf(path: Path) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoint]]:
         raise URDFError(f"{path}: not valid XML ({exc})") from exc
     links: dict[str, UrdfLink] = {}
     for link in root.iter("link"):
+        where = f"{path}: link {link.get('name')!r}"
         inertial = link.find("inertial")
         mass, com = 0.0, np.zeros(3)
         if inertial is not None:
             mass_el = inertial.find("mass")
-            mass = float(mass_el.get("value", 0.0)) if mass_el is not None else 0.0
-            com = _origin(inertial)[0]
+            mass = _number(mass_el, "value", "0", f"{where} mass")
+            _bounded(f"{where} mass (kg)", mass, 0.0, MAX_LINK_MASS, "g for kg?")
+            com = _origin(inertial, f"{where} inertial origin")[0]
+            _bounded(f"{where} centre of mass (m)", float(np.abs(com).max()), 0, MAX_LENGTH, "")
+            inertia = inertial.find("inertia")
+            if inertia is not None:
+                for key in ("ixx", "iyy", "izz"):
+                    value = _number(inertia, key, "0", f"{where} inertia")
+                    _bounded(f"{where} inertia {key}", value, 0.0, MAX_INERTIA, "kg·m²")
+                for key in ("ixy", "ixz", "iyz"):
+                    value = _number(inertia, key, "0", f"{where} inertia")
+                    _bounded(f"{where} inertia {key}", value, -MAX_INERTIA, MAX_INERTIA, "kg·m²")
         sphere = link.find("collision/geometry/sphere")
-        radius = float(sphere.get("radius")) if sphere is not None else None
+        radius = None
+        if sphere is not None:
+            radius = _number(sphere, "radius", None, f"{where} sphere")
+            _bounded(f"{where} sphere radius (m)", radius, 1e-6, MAX_LENGTH, "a sphere has size")
         links[link.get("name")] = UrdfLink(mass, com, radius, _visuals(link, path.parent))
     joints: dict[str, UrdfJoint] = {}
     for joint in root.iter("joint"):
         if joint.find("parent") is None:  # <transmission> children also use the tag <joint>
             continue
-        xyz, rpy = _origin(joint)
+        where = f"{path}: joint {joint.get('name')!r}"
+        xyz, rpy = _origin(joint, f"{where} origin")
+        _bounded(f"{where} origin (m)", float(np.abs(xyz).max()), 0.0, MAX_LENGTH, "offset")
         limit = joint.find("limit")
         axis = joint.find("axis")
+        axis_xyz = _vec(axis.get("xyz") if axis is not None else None, "1 0 0", f"{where} axis")
+        if np.linalg.norm(axis_xyz) < 1e-9:
+            raise URDFError(f"{where} axis is zero")
+        lower = upper = effort = np.nan  # no <limit>: a fixed or continuous joint
+        if limit is not None:
+            lower = _number(limit, "lower", "0", f"{where} limit")
+            upper = _number(limit, "upper", "0", f"{where} limit")
+            effort = _number(limit, "effort", "0", f"{where} limit")
+            for key, value in (("lower", lower), ("upper", upper)):
+                _bounded(f"{where} limit {key} (rad)", value, -MAX_JOINT_LIMIT, MAX_JOINT_LIMIT, "")
+            if lower > upper:
+                raise URDFError(f"{where} limit lower ({lower}) is above upper ({upper})")
+            _bounded(f"{where} limit effort (N·m)", effort, 0.0, MAX_EFFORT, "motor torque")
         joints[joint.get("name")] = UrdfJoint(
             name=joint.get("name"),
             kind=joint.get("type"),
@@ -145,9 +212,9 @@ def parse_urdf(path: Path) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoint]]:
             origin=xyz,
             rpy=rpy,
             frame=rpy_to_matrix(rpy),
-            axis=_vec(axis.get("xyz") if axis is not None else None, "1 0 0"),
-            lower=float(limit.get("lower", "nan")) if limit is not None else np.nan,
-            upper=float(limit.get("upper", "nan")) if limit is not None else np.nan,
-            effort=float(limit.get("effort", "nan")) if limit is not None else np.nan,
+            axis=axis_xyz,
+            lower=lower,
+            upper=upper,
+            effort=effort,
         )
     return links, joints
