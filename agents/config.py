@@ -22,6 +22,7 @@ from typing import Any, Literal
 from quadmimic.agents.recipes import RECIPES, recipe_overrides
 from quadmimic.assets.validation import bounded, check_fields
 from quadmimic.envs.config import (
+    MAX_NUM_ENVS,
     NEW_SWITCH,
     ConfigError,
     TaskConfig,
@@ -36,8 +37,6 @@ from quadmimic.envs.registry import ENVIRONMENTS, default_config
 from quadmimic.envs.sampling import SamplerConfig
 
 # The bounds of the run's numbers, each with why (printed in the error a bad value raises).
-MAX_NUM_ENVS = 16384
-"""Envs of one batch: memory (each holds a physics model and its observation history)."""
 MAX_LAYER_SIZE = 4096
 """Units of a hidden layer: a 4096² layer is 16.8 M weights, 64 MB with its Adam state."""
 MAX_LAYERS = 16

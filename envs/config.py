@@ -26,6 +26,8 @@ _WEIGHT = bounded(0.0, 1e3, "a reward weight; the paper's are below 1, 1e3 leave
 _SENSITIVITY = bounded(0.0, 1e4, "1/m² or 1/rad²: 1e4 halves the term at 1 cm, finer than tracking")
 TIMESTEP_BOUND = bounded(1e-4, 0.01, "physics step (s): 10 kHz to 100 Hz; finer never ends a step")
 CONTROL_DT_BOUND = bounded(1e-3, 0.1, "control period (s): 1 kHz to 10 Hz")
+MAX_NUM_ENVS = 16384
+"""Envs of one batch: memory (each holds a physics model and its observation history)."""
 MAX_ACTION_FILTER_WINDOW = 50
 """Control steps averaged at most: 50 steps = 1 s at 50 Hz; a longer filter is no policy."""
 MAX_EPISODE_LENGTH_S = 3600.0

@@ -9,8 +9,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from quadmimic.assets.validation import require_finite_range
 from quadmimic.envs.batched_env import BatchedImitationEnv
-from quadmimic.envs.config import ConfigError, TaskConfig, override
+from quadmimic.envs.config import MAX_NUM_ENVS, ConfigError, TaskConfig, override
 from quadmimic.envs.motion_library import MotionLibrary
 
 
@@ -53,6 +54,9 @@ def make(
     config: TaskConfig | None = None,
     **kwargs: Any,
 ) -> BatchedImitationEnv:
+    """A batch of ``num_envs`` envs of registered env ``name`` on ``backend``."""
+    # Every caller (training, evaluation, `bench perf env --num-envs`) passes through here.
+    require_finite_range("num_envs", num_envs, 1, MAX_NUM_ENVS, "envs: memory")
     entry = _entry(name)
     cfg = override(config or entry.default_config, overrides or {})
     return entry.factory(cfg, motions, num_envs=num_envs, backend=backend, **kwargs)

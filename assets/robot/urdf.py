@@ -165,9 +165,11 @@ def parse_urdf(path: Path) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoint]]:
         if inertial is not None:
             mass_el = inertial.find("mass")
             mass = _number(mass_el, "value", "0", f"{where} mass")
-            _bounded(f"{where} mass (kg)", mass, 0.0, MAX_LINK_MASS, "g for kg?")
+            _bounded(f"{where} mass (kg)", mass, 0.0, MAX_LINK_MASS, "the A1 weighs 12 kg")
             com = _origin(inertial, f"{where} inertial origin")[0]
-            _bounded(f"{where} centre of mass (m)", float(np.abs(com).max()), 0, MAX_LENGTH, "")
+            _bounded(
+                f"{where} centre of mass (m)", float(np.abs(com).max()), 0, MAX_LENGTH, "link size"
+            )
             inertia = inertial.find("inertia")
             if inertia is not None:
                 for key in ("ixx", "iyy", "izz"):
@@ -200,7 +202,13 @@ def parse_urdf(path: Path) -> tuple[dict[str, UrdfLink], dict[str, UrdfJoint]]:
             upper = _number(limit, "upper", "0", f"{where} limit")
             effort = _number(limit, "effort", "0", f"{where} limit")
             for key, value in (("lower", lower), ("upper", upper)):
-                _bounded(f"{where} limit {key} (rad)", value, -MAX_JOINT_LIMIT, MAX_JOINT_LIMIT, "")
+                _bounded(
+                    f"{where} limit {key} (rad)",
+                    value,
+                    -MAX_JOINT_LIMIT,
+                    MAX_JOINT_LIMIT,
+                    "two turns",
+                )
             if lower > upper:
                 raise URDFError(f"{where} limit lower ({lower}) is above upper ({upper})")
             _bounded(f"{where} limit effort (N·m)", effort, 0.0, MAX_EFFORT, "motor torque")
