@@ -65,7 +65,7 @@ def test_dotted_overrides_from_cli_strings():
         ("sim.timestep", "0.004", "contact_timeconst"),
         ("sim", "1", "sim is a section"),
         ("early_termination", "maybe", "must be a boolean"),
-        ("reward.feet_weight", "nan", "reward.feet_weight must be >= 0"),
+        ("reward.feet_weight", "nan", "reward.feet_weight must be finite"),
         ("sim.num_threads", "1.5", "must be an integer"),
         ("sim.control_dt", "inf", "sim.control_dt must be finite"),
     ],

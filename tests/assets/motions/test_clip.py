@@ -58,8 +58,8 @@ def _rewrite(path, tmp_path, meta_patch=None, arrays=None):
     [
         ({"version": 99}, None, "unknown clip format version 99"),
         ({"format": "bvh"}, None, "meta.format"),
-        ({"fps": 0}, None, "fps must be a positive number"),
-        ({"fps": -60}, None, "fps must be a positive number"),
+        ({"fps": 0}, None, r"fps must be in \[1, 1000\]"),
+        ({"fps": -60}, None, r"fps must be in \[1, 1000\]"),
         ({"motion_type": "moonwalk"}, None, "unknown motion_type 'moonwalk'"),
         ({"quat_order": "xyzw"}, None, "quat_order must be 'wxyz'"),
         (None, {"root_quat": np.ones((61, 3))}, r"root_quat has shape \(61, 3\)"),
@@ -98,7 +98,7 @@ def test_not_a_clip_file(tmp_path):
 
 
 def test_in_memory_validation_names_the_clip():
-    with pytest.raises(ClipFormatError, match="clip 'x': clip has no frames"):
+    with pytest.raises(ClipFormatError, match="clip 'x': clip has 0 frames; a clip needs 2"):
         MotionClip("x", "stand", 60.0, np.zeros((0, 3)), np.zeros((0, 4)), np.zeros((0, 12)))
 
 

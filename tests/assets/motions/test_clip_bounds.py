@@ -136,7 +136,9 @@ def test_arrays_named_only_in_meta_are_missing(tmp_path):
 def test_two_clips_with_one_name_are_refused(tmp_path):
     save_clip(trot_clip(duration=1.0), tmp_path / "a.npz")
     save_clip(trot_clip(duration=2.0), tmp_path / "b.npz")
-    with pytest.raises(ClipFormatError, match=r"two clips are named 'trot'.*a\.npz and .*b\.npz"):
+    with pytest.raises(
+        ClipFormatError, match=r"two clips are named 'trot_0\.5mps'.*a\.npz and .*b\.npz"
+    ):
         load_clip_set(str(tmp_path))
 
 
@@ -164,4 +166,4 @@ def test_a_manifest_inside_its_directory_still_loads(tmp_path):
     (tmp_path / "sub").mkdir()
     save_clip(trot_clip(duration=1.0), tmp_path / "sub" / "trot.npz")
     (tmp_path / "manifest.json").write_text(json.dumps({"clips": [{"file": "sub/trot.npz"}]}))
-    assert [c.name for c in load_clip_set(str(tmp_path))] == ["trot"]
+    assert [c.name for c in load_clip_set(str(tmp_path))] == ["trot_0.5mps"]

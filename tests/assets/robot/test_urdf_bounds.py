@@ -36,7 +36,11 @@ TRUNK_MASS = r'(<link name="trunk">.*?<mass value=")[^"]*(")'
         (r'(<limit effort=")[^"]*(")', "nan", r"limit effort \(N·m\) must be finite"),
         (r'(lower=")[^"]*(")', "-1e9", r"limit lower \(rad\) must be finite"),
         (r'(<joint name="FR_hip_joint".*?<origin rpy="0 0 0" xyz=")[^"]*(")', "nan 0 0", "xyz"),
-        (r'(<sphere radius=")[^"]*(")', "0", r"sphere radius \(m\) must be finite"),
+        (
+            r'(<collision>\s*<origin[^>]*>\s*<geometry>\s*<sphere radius=")[^"]*(")',
+            "0",
+            r"sphere radius \(m\) must be finite",
+        ),
     ],
 )
 def test_unphysical_urdf_values_are_refused(tmp_path, pattern, value, text):
