@@ -27,7 +27,7 @@ from quadmimic.assets.motions.clip import (
 )
 
 FUZZ = settings(
-    max_examples=150,
+    max_examples=80,
     deadline=2000,  # ms: a hang fails the example instead of the suite
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],

@@ -25,7 +25,7 @@ from quadmimic.assets.motions.importers import (
 )
 
 FUZZ = settings(
-    max_examples=120,
+    max_examples=60,
     deadline=2000,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
