@@ -15,9 +15,10 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
+from quadmimic.assets.motions.builtin import trot_clip
 from quadmimic.assets.motions.clip import (
     MOTION_TYPES,
     QUAT_NORM_TOLERANCE,
@@ -65,8 +66,40 @@ def _unit_quats(frames: int) -> np.ndarray:
     return quat
 
 
+_TROT = trot_clip(duration=0.1)
+
+
 @st.composite
-def _clip_fields(draw) -> dict:
+def _near_valid_fields(draw) -> dict:
+    """A few frames of a real trot, with at most one value replaced and a random fps."""
+    frames = draw(st.integers(1, _TROT.num_frames))
+    fields = {
+        "name": "trot",
+        "motion_type": "trot",
+        "fps": draw(
+            st.one_of(
+                st.sampled_from([60.0, 30.0, 1.0, 1000.0]),
+                st.sampled_from([60, 1e-300, 0.5, 1e4]),
+                _FLOATS,
+                st.integers(-(10**400), 10**400),
+            )
+        ),
+        "root_pos": _TROT.root_pos[:frames].copy(),
+        "root_quat": _TROT.root_quat[:frames].copy(),
+        "joint_pos": _TROT.joint_pos[:frames].copy(),
+        "info": {},
+    }
+    if draw(st.integers(0, 2)) == 0:
+        key = draw(st.sampled_from(["root_pos", "root_quat", "joint_pos"]))
+        array = fields[key]
+        row = draw(st.integers(0, array.shape[0] - 1))
+        column = draw(st.integers(0, array.shape[1] - 1))
+        array[row, column] = draw(_FLOATS)
+    return fields
+
+
+@st.composite
+def _random_fields(draw) -> dict:
     frames = draw(st.integers(0, 6))
     fields = {
         "name": draw(st.one_of(st.text(max_size=8), st.just("clip"), st.integers())),
@@ -86,7 +119,12 @@ def _clip_fields(draw) -> dict:
     return fields
 
 
+def _clip_fields() -> st.SearchStrategy[dict]:
+    return st.one_of(_near_valid_fields(), _random_fields())
+
+
 def _assert_valid(clip: MotionClip) -> None:
+    event("valid clip")
     assert clip.num_frames >= 2
     assert 1.0 <= clip.fps <= 1000.0 and math.isfinite(clip.duration)
     for array in (clip.root_pos, clip.root_quat, clip.joint_pos):
