@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
@@ -25,6 +25,8 @@ FUZZ = settings(
 KEYS = keys(TrainConfig())
 _KEY = st.one_of(
     st.sampled_from(KEYS),
+    st.sampled_from(KEYS),
+    st.sampled_from(KEYS),
     st.sampled_from(KEYS).map(lambda k: k + "x"),
     st.sampled_from(["task", "ppo", "task.reward", "", ".", "ppo..n_steps", "recipe", "env"]),
     st.text(max_size=10),
@@ -38,12 +40,15 @@ _VALUE = st.one_of(
         ]
     ),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.floats(0.0, 1.0).map(repr),
+    st.integers(1, 64).map(str),
     st.integers(-(10**30), 10**30).map(str),
     st.text(max_size=6),
 )
 
 
 def _check(config: TrainConfig) -> None:
+    event("valid config")
     assert isinstance(config, TrainConfig)
     config_hash(config)  # hashable: plain JSON throughout
     for key in keys(config):
@@ -57,7 +62,7 @@ def _check(config: TrainConfig) -> None:
 
 
 @FUZZ
-@given(st.lists(st.tuples(_KEY, st.sampled_from(["=", "", "=="]), _VALUE), max_size=4))
+@given(st.lists(st.tuples(_KEY, st.sampled_from(["=", "=", "=", "", "=="]), _VALUE), max_size=3))
 def test_overrides_give_a_valid_config_or_a_config_error(items):
     texts = [f"{key}{sep}{value}" for key, sep, value in items]
     try:
