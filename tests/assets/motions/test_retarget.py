@@ -253,7 +253,10 @@ _FRAME = [0.0, 0.0, 0.44, 0.5, 0.5, 0.5, 0.5] + [0.0, 0.3, -0.9] * 4
         (_dog_line(), "not a motion-imitation JSON file"),
         (json.dumps({"FrameDuration": 0.0167}), "missing key 'Frames'"),
         (json.dumps({"Frames": [_FRAME, _FRAME]}), "missing key 'FrameDuration'"),
-        (json.dumps({"FrameDuration": -1, "Frames": [_FRAME, _FRAME]}), "must be positive"),
+        (
+            json.dumps({"FrameDuration": -1, "Frames": [_FRAME, _FRAME]}),
+            r"'FrameDuration' must be in \[0.001, 1\] s",
+        ),
         (
             json.dumps({"FrameDuration": 0.02, "Frames": [_FRAME, _FRAME[:18]]}),
             "frame 1 has 18 values, expected 19",
