@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from quadmimic.assets.motions.clip import (
+    FPS_RANGE,
     MOTION_TYPES,
     ClipFormatError,
     MotionClip,
@@ -38,6 +39,7 @@ from quadmimic.assets.motions.clip import (
 )
 from quadmimic.assets.motions.generator import GENERATED_TYPES, GENERATOR_VERSION, generate_clip
 from quadmimic.assets.storage import file_lock, motions_dir, write_atomic
+from quadmimic.assets.validation import require_finite_range
 
 MANIFEST = "manifest.json"
 PENDING = "build.json"  # present while a build is in progress (or was killed)
@@ -118,8 +120,9 @@ class DatasetSpec:
             raise DatasetError(f"DatasetSpec {self.name}: a motion type appears twice")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise DatasetError(f"DatasetSpec {self.name}: seed must be an int >= 0")
-        if not isinstance(self.fps, (int, float)) or self.fps <= 0:
-            raise DatasetError(f"DatasetSpec {self.name}: fps must be > 0")
+        require_finite_range(
+            f"DatasetSpec {self.name}: fps", self.fps, *FPS_RANGE, "Hz", error=DatasetError
+        )
 
     @property
     def counts(self) -> dict[str, int]:
