@@ -82,6 +82,15 @@ def bounded(
     return {"bound": Bound(lo, hi, why, lo_open, hi_open), **metadata}
 
 
+def shown(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` short enough for a one-line error (a 10**400 or a megabyte string)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**15:
+        digits = len(str(abs(value)))
+        return f"{'-' if value < 0 else ''}{str(abs(value))[0]}e+{digits - 1} (an integer)"
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 3]}... ({len(text)} characters)"
+
+
 def _is_number(value: Any) -> bool:
     return not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
 
@@ -103,17 +112,17 @@ def require_finite_range(
     e.g. ``num_envs must be in [1, 16384] (memory: ...), got 100000000``.
     """
     bound = Bound(lo, hi, why, lo_open, hi_open)
-    require(_is_number(value), f"{name} must be a number, got {value!r}", error)
+    require(_is_number(value), f"{name} must be a number, got {shown(value)}", error)
     # float() first: a huge Python int (10**400) makes math.isfinite raise OverflowError.
     try:
         as_float = float(value)
     except OverflowError:
         as_float = math.inf
-    require(math.isfinite(as_float), f"{name} must be finite, got {value!r}", error)
+    require(math.isfinite(as_float), f"{name} must be finite, got {shown(value)}", error)
     inside = (lo < as_float if lo_open else lo <= as_float) and (
         as_float < hi if hi_open else as_float <= hi
     )
-    require(inside, f"{name} must be in {bound.text()} ({why}), got {value!r}", error)
+    require(inside, f"{name} must be in {bound.text()} ({why}), got {shown(value)}", error)
 
 
 def check_fields(config: Any, prefix: str = "", error: type[ValueError] = ConfigError) -> None:

@@ -16,7 +16,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal, get_args, get_origin
 
-from quadmimic.assets.validation import NEW_SWITCH, ConfigError, bounded, check_fields, require
+from quadmimic.assets.validation import (
+    NEW_SWITCH,
+    ConfigError,
+    bounded,
+    check_fields,
+    require,
+    shown,
+)
 from quadmimic.envs.sampling import StartSamplingConfig
 
 PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
@@ -394,5 +401,5 @@ def _coerce(key: str, hint: Any, value: Any) -> Any:
         # OverflowError: a JSON integer beyond a float (10**400) read as a number.
         if isinstance(exc, ConfigError):
             raise
-        raise ConfigError(f"{key}: cannot read {value!r} as {hint}") from exc
+        raise ConfigError(f"{key}: cannot read {shown(value)} as {hint}") from exc
     raise ConfigError(f"{key}: unsupported config type {hint}")
