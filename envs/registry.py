@@ -5,11 +5,12 @@
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from quadmimic.assets.validation import require_finite_range
+from quadmimic.assets.validation import require, require_finite_range
 from quadmimic.envs.batched_env import BatchedImitationEnv
 from quadmimic.envs.config import MAX_NUM_ENVS, ConfigError, TaskConfig, override
 from quadmimic.envs.motion_library import MotionLibrary
@@ -56,6 +57,10 @@ def make(
 ) -> BatchedImitationEnv:
     """A batch of ``num_envs`` envs of registered env ``name`` on ``backend``."""
     # Every caller (training, evaluation, `bench perf env --num-envs`) passes through here.
+    require(
+        isinstance(num_envs, numbers.Integral) and not isinstance(num_envs, bool),
+        f"num_envs must be an integer, got {num_envs!r}",
+    )
     require_finite_range("num_envs", num_envs, 1, MAX_NUM_ENVS, "envs: memory")
     entry = _entry(name)
     cfg = override(config or entry.default_config, overrides or {})

@@ -72,3 +72,12 @@ def test_an_episode_shorter_than_one_control_step_is_refused():
 def test_defaults_and_the_paper_values_still_pass():
     config = override(TaskConfig(), {"action_filter_window": 50, "episode_length_s": 3600})
     assert config.max_episode_steps == 180_000
+
+
+@pytest.mark.parametrize("num_envs", [0, 10**8, 1.5, float("nan")])
+def test_every_batch_bounds_num_envs(num_envs):
+    # `bench perf env --num-envs` and evaluation build batches without a TrainConfig.
+    from quadmimic.envs.registry import make
+
+    with pytest.raises(ConfigError, match=r"num_envs must be"):
+        make("a1_imitation", None, num_envs=num_envs)

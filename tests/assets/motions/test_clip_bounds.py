@@ -167,3 +167,11 @@ def test_a_manifest_inside_its_directory_still_loads(tmp_path):
     save_clip(trot_clip(duration=1.0), tmp_path / "sub" / "trot.npz")
     (tmp_path / "manifest.json").write_text(json.dumps({"clips": [{"file": "sub/trot.npz"}]}))
     assert [c.name for c in load_clip_set(str(tmp_path))] == ["trot_0.5mps"]
+
+
+@pytest.mark.parametrize("fps", [1e-300, 0.0, float("inf"), 1e6])
+def test_a_dataset_spec_bounds_its_fps(fps):
+    from quadmimic.assets.motions.datasets import ClipGroup, DatasetSpec
+
+    with pytest.raises(DatasetError, match=r"DatasetSpec x: fps must be"):
+        DatasetSpec("x", (ClipGroup("trot", 1),), seed=0, fps=fps)
