@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from quadmimic.assets.motions.clip import (
+    FPS_RANGE,
     MOTION_TYPES,
     ClipFormatError,
     MotionClip,
@@ -38,6 +39,7 @@ from quadmimic.assets.motions.clip import (
 )
 from quadmimic.assets.motions.generator import GENERATED_TYPES, GENERATOR_VERSION, generate_clip
 from quadmimic.assets.storage import file_lock, motions_dir, write_atomic
+from quadmimic.assets.validation import require_finite_range
 
 MANIFEST = "manifest.json"
 PENDING = "build.json"  # present while a build is in progress (or was killed)
@@ -118,8 +120,9 @@ class DatasetSpec:
             raise DatasetError(f"DatasetSpec {self.name}: a motion type appears twice")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise DatasetError(f"DatasetSpec {self.name}: seed must be an int >= 0")
-        if not isinstance(self.fps, (int, float)) or self.fps <= 0:
-            raise DatasetError(f"DatasetSpec {self.name}: fps must be > 0")
+        require_finite_range(
+            f"DatasetSpec {self.name}: fps", self.fps, *FPS_RANGE, "Hz", error=DatasetError
+        )
 
     @property
     def counts(self) -> dict[str, int]:
@@ -356,7 +359,7 @@ def clip_files(name_or_path: str, build: bool = True) -> list[Path]:
     if path.is_dir():
         manifest = _read_json(path / MANIFEST)
         if manifest and isinstance(manifest.get("clips"), list):
-            return [path / c["file"] for c in manifest["clips"]]
+            return [_manifest_file(path, entry) for entry in manifest["clips"]]
         files = sorted(path.glob("*.npz"))
         if not files:
             raise ClipFormatError(f"{path}: no .npz clip files in this directory")
@@ -365,6 +368,24 @@ def clip_files(name_or_path: str, build: bool = True) -> list[Path]:
         f"{name_or_path!r} is neither a dataset (known: {', '.join(DATASETS)}) "
         "nor an existing clip file or directory"
     )
+
+
+def _manifest_file(root: Path, entry: object) -> Path:
+    """The clip file a directory manifest entry names: a file inside ``root``, never beside it.
+
+    A manifest is data from wherever the directory came from: ``../../x.npz`` or an absolute
+    path would read a file the user never pointed at.
+    """
+    file = entry.get("file") if isinstance(entry, dict) else None
+    if not isinstance(file, str) or not file:
+        raise DatasetError(f"{root / MANIFEST}: clip entry {entry!r} has no 'file' name")
+    resolved = (root / file).resolve()
+    if not resolved.is_relative_to(root.resolve()):
+        raise DatasetError(
+            f"{root / MANIFEST}: clip file {file!r} resolves outside {root} ({resolved}); "
+            "a manifest may only name files inside its directory"
+        )
+    return root / file
 
 
 def _motion_type(path: Path) -> str:
