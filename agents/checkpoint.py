@@ -296,6 +296,9 @@ def load_policy(checkpoint: Checkpoint):
     mean = var = None
     if checkpoint.obs_norm is not None:
         mean, var, _ = checkpoint.obs_norm
+        # float32 as the evaluations during training take it: a clip near a threshold flips
+        # on rounding, and `bench eval` of a checkpoint must give that training's numbers.
+        mean = mean.astype(np.float32)
     elif checkpoint.config.ppo.normalize_observations:
         # The policy was trained on normalised observations: raw ones give it other inputs
         # and a wrong evaluation with exit status 0.

@@ -83,7 +83,7 @@ def _sb3_load_policy(checkpoint):
     mean = var = None
     if (checkpoint.path / "obs_norm.npz").exists():
         with np.load(checkpoint.path / "obs_norm.npz") as data:
-            mean, var = data["mean"], data["var"]
+            mean, var = data["mean"].astype(np.float32), data["var"]
     return deterministic_policy(model, mean, var)
 
 
@@ -287,3 +287,10 @@ def test_damaged_metrics_without_a_saved_copy_are_refused(base, tmp_path, damage
     with pytest.raises(RunError, match=r"not rows 1\.\.2") as refused:
         train(tiny_config(), run, resume=True, progress=False)
     assert "\n" not in str(refused.value)
+
+
+def test_bench_eval_of_a_checkpoint_gives_the_training_evaluation(base):
+    """The final evaluation loads the last checkpoint; training evaluated the same policy at
+    that iteration: the per-clip tables agree to the last digit."""
+    training = (base / "eval" / "training" / "iter_000004.csv").read_text()
+    assert (base / "eval" / "final.csv").read_text() == training
