@@ -14,17 +14,71 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import tempfile
+import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 HOME_ENV = "QUADMIMIC_HOME"
+# The data directory's identity: a random UUID written once. Machines that share one grid
+# must see the same data directory (the registry holds cell keys, the runs live here); the
+# registering command records this id in the registry and workers compare theirs with it.
+DATA_DIR_ID = "data_dir_id"
+
+# Directories already found usable by this process: the write probe runs once per path.
+_usable: set[Path] = set()
+
+
+class DataDirError(RuntimeError):
+    """The data directory cannot be used (not a directory, not writable), or is not the one a
+    shared grid or sweep was registered with."""
+
+
+class StorageURLError(RuntimeError):
+    """The job queue's ``--storage`` URL cannot be parsed, names no installed database driver,
+    or its database cannot be opened or reached (raised by ``quadmimic.experiments.queue``;
+    defined here so the command line can name it without importing optuna)."""
 
 
 def data_home() -> Path:
-    """The data directory (``$QUADMIMIC_HOME``, default ``~/.quadmimic``); created on demand."""
+    """The data directory (``$QUADMIMIC_HOME``, default ``~/.quadmimic``); created on demand.
+
+    Raises :class:`DataDirError` naming the directory when it is a file, cannot be created or
+    cannot be written (a read-only mount, ``/sys``): checked here, once, rather than as a
+    traceback from whichever write comes first.
+    """
     home = Path(os.environ.get(HOME_ENV) or Path.home() / ".quadmimic").expanduser()
-    home.mkdir(parents=True, exist_ok=True)
+    if home in _usable:
+        return home
+    try:
+        home.mkdir(parents=True, exist_ok=True)
+        # Root passes every permission check, and some file systems refuse only the write
+        # itself (sysfs): so the probe writes a file instead of asking os.access.
+        with tempfile.TemporaryFile(dir=home):
+            pass
+    except OSError as exc:
+        what = "is not a directory" if home.exists() and not home.is_dir() else "is not usable"
+        raise DataDirError(
+            f"data directory {home} ({HOME_ENV}) {what}: {exc.strerror or exc}; "
+            f"set {HOME_ENV} to a writable directory"
+        ) from exc
+    _usable.add(home)
     return home
+
+
+def data_dir_id(create: bool = False) -> str | None:
+    """The data directory's identity (:data:`DATA_DIR_ID`); None if it has none yet, unless
+    ``create``: then a random one is written, once (under a lock, so concurrent creators
+    agree)."""
+    path = data_home() / DATA_DIR_ID
+    if not path.exists() and create:
+        with file_lock(data_home() / ".locks" / f"{DATA_DIR_ID}.lock"):
+            if not path.exists():
+                write_atomic(path, f"{uuid.uuid4()}\n")
+    try:
+        return path.read_text().strip() or None
+    except FileNotFoundError:
+        return None
 
 
 def motions_dir() -> Path:

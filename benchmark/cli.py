@@ -1,7 +1,10 @@
 """The ``bench`` command line.
 
 Each command group lives in its own module with ``register(subparsers)``; this file only wires
-them together and turns user errors into one line and exit status 2.
+them together and turns user errors into one line and exit status 2: the error types below
+(raised where a bad input enters, each naming the file or option), and as a last resort an
+``OSError`` (a path that is a directory, a full disk), whose message names the file.
+``bench --debug …`` re-raises instead, with the traceback.
 
 bench info [--json]
 bench perf env [--backend mujoco|pybullet] [--json] [--seconds S] [--repeats R] [-o key=value ...]
@@ -17,6 +20,7 @@ import json
 import sys
 
 from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.storage import DataDirError, StorageURLError
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
 
@@ -24,6 +28,8 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     ConfigError,
     ClipFormatError,
     BackendUnavailableError,
+    DataDirError,
+    StorageURLError,
     FileNotFoundError,
     ValueError,
 )
@@ -84,6 +90,9 @@ def _command_modules():
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench", description="quadmimic benchmark suite")
+    parser.add_argument(
+        "--debug", action="store_true", help="on an error, show the traceback (re-raise)"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     info = sub.add_parser("info", help="package versions, backends, data locations")
@@ -113,9 +122,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         return args.func(args)
-    except errors as exc:
-        print(f"bench: error: {exc}", file=sys.stderr)
+    except (*errors, OSError) as exc:
+        # OSError last: the typed errors above say more, but a path a user gave that turns
+        # out to be a directory or on a full disk is still their input, not a bug.
+        if args.debug:
+            raise
+        print(f"bench: error: {one_line(exc)}", file=sys.stderr)
         return 2
+
+
+def one_line(exc: BaseException) -> str:
+    """The error's message on one line (a multi-line message keeps its first line)."""
+    text = str(exc).strip() or type(exc).__name__
+    if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
+        text = f"{exc.filename}: {text}"
+    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
 
 
 if __name__ == "__main__":

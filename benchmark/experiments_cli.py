@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from quadmimic.envs.config import ConfigError
 
@@ -23,10 +24,27 @@ def _frictions(text: str | None) -> tuple[float, ...] | None:
     return values
 
 
+def _check_grid_options(args: argparse.Namespace) -> None:
+    """Options checked before anything is registered: a grid of cells that can only fail
+    (an unknown backend) or of no cells (no seeds) must not reach the registry."""
+    from quadmimic.envs.backends import BACKENDS
+
+    # --seeds is a count (seeds 0..N-1 of each variant); 0 used to fall back to the preset's.
+    if args.seeds is not None and args.seeds < 1:
+        raise ConfigError(
+            f"--seeds is a count of seeds per variant, must be >= 1, got {args.seeds}"
+        )
+    if args.backend not in BACKENDS:
+        raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {args.backend!r}")
+    if args.heartbeat_s < 1:
+        raise ConfigError(f"--heartbeat must be >= 1 second, got {args.heartbeat_s}")
+
+
 def _request(args: argparse.Namespace):
     from quadmimic.benchmark.cli import request_from
     from quadmimic.experiments.grid import RunRequest
 
+    _check_grid_options(args)
     return request_from(
         RunRequest, args, workers=getattr(args, "workers", 1), frictions=_frictions(args.frictions)
     )
@@ -50,7 +68,34 @@ def _list(args: argparse.Namespace) -> int:
     print("\npresets:")
     for p in PRESETS.values():
         print(f"  {p.name:8s} {p.iterations:>6} iterations, {p.seeds} seed(s): {p.description}")
+    _list_grids(args.storage)
     return 0
+
+
+def _list_grids(url: str | None) -> None:
+    """The registry's grids: cells done per host, and done cells whose run directory is not
+    in this data directory (a worker elsewhere on a data directory that is not shared)."""
+    from quadmimic.assets.storage import data_dir_id
+    from quadmimic.experiments.grid import grid_overview
+    from quadmimic.experiments.queue import default_storage_url, open_storage
+
+    url = url or default_storage_url()
+    if url.startswith("sqlite:///") and not Path(url[len("sqlite:///") :]).exists():
+        return  # no registry yet: creating one just to list nothing would be a side effect
+    grids = grid_overview(open_storage(url))
+    own = data_dir_id()
+    print("\ngrids in the registry:")
+    if not grids:
+        print("  none")
+    for g in grids:
+        state = g["state"]
+        hosts = ", ".join(f"{n} on {host}" for host, n in g["done_by_host"].items()) or "none"
+        print(f"  {g['grid']}: {state['cells_done']}/{state['cells']} cells done ({hosts})")
+        if g["data_dir_id"] and g["data_dir_id"] != own:
+            print(f"    registered with another data directory (id {g['data_dir_id']})")
+        if g["missing_runs"]:
+            missing = ", ".join(g["missing_runs"])
+            print(f"    {len(g['missing_runs'])} done cell(s) without a run here: {missing}")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -90,7 +135,26 @@ def _report(args: argparse.Namespace) -> int:
             return 0
     path = build_report(experiments or ["all"], out_dir=args.out, preset_name=args.preset)
     print(f"report: {path}")
+    _warn_missing_runs()
     return 0
+
+
+def _warn_missing_runs() -> None:
+    """A report reads this data directory only: say so when the registry knows of finished
+    cells whose runs are elsewhere."""
+    from quadmimic.experiments.grid import grid_overview
+    from quadmimic.experiments.queue import default_storage_url, open_storage
+
+    url = default_storage_url()
+    if not Path(url[len("sqlite:///") :]).exists():
+        return
+    missing = sum(len(g["missing_runs"]) for g in grid_overview(open_storage(url)))
+    if missing:
+        print(
+            f"bench report: {missing} cell(s) the registry marks done have no run directory "
+            "here and are not in the report (see bench list)",
+            file=sys.stderr,
+        )
 
 
 def _grid_options(parser: argparse.ArgumentParser) -> None:
@@ -110,7 +174,8 @@ def _grid_options(parser: argparse.ArgumentParser) -> None:
 
 
 def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersAction) -> None:
-    ls = sub.add_parser("list", help="experiments and presets")
+    ls = sub.add_parser("list", help="experiments, presets, and the registry's grids")
+    ls.add_argument("--storage", help="optuna storage URL (default: SQLite in the data dir)")
     ls.set_defaults(func=_list)
 
     run = sub.add_parser("run", help="run an experiment's grid (train, evaluate, reuse)")

@@ -21,6 +21,13 @@ def _train(args: argparse.Namespace) -> int:
 
     overrides = parse_overrides(args.override)
     if args.clips:
+        # --clips is a shorthand of -o clips=…: both naming different sets is refused rather
+        # than one silently winning.
+        if overrides.get("clips", args.clips) != args.clips:
+            raise ConfigError(
+                f"--clips {args.clips} and -o clips={overrides['clips']} name different clip "
+                "sets; give one of them"
+            )
         overrides["clips"] = args.clips
     if args.resume:
         if args.config or overrides:
@@ -35,7 +42,10 @@ def _train(args: argparse.Namespace) -> int:
                 base = json.loads(Path(args.config).read_text())
             except json.JSONDecodeError as exc:
                 raise ConfigError(f"{args.config} is not valid JSON: {exc}") from exc
+        if not isinstance(base, dict):
+            raise ConfigError(f"{args.config} must hold a JSON object, got {type(base).__name__}")
         config = train_config(base, overrides)
+        _check_record_clips(config)
         path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
     print(f"run: {path}")
     result = train(config, path, resume=bool(args.resume), progress=None)
@@ -44,6 +54,23 @@ def _train(args: argparse.Namespace) -> int:
     if final.exists():
         print(final.read_text().strip())
     return 0
+
+
+def _check_record_clips(config) -> None:
+    """Every name of ``record_clips`` is a clip or motion type of the training set: checked
+    before training, not in the final evaluation after it."""
+    if not config.record_clips:
+        return
+    from quadmimic.assets.motions.clipsets import load_clip_set
+
+    clips = load_clip_set(config.clips)
+    known = {c.name for c in clips} | {c.motion_type for c in clips}
+    unknown = [name for name in config.record_clips if name not in known]
+    if unknown:
+        raise RunError(
+            f"record_clips {', '.join(map(repr, unknown))}: neither a clip name nor a motion "
+            f"type of {config.clips!r} (have e.g. {sorted(c.name for c in clips)[:5]})"
+        )
 
 
 def _eval(args: argparse.Namespace) -> int:

@@ -10,6 +10,8 @@ other machines do); ``workers=0`` only registers the grid for workers started el
 from __future__ import annotations
 
 import json
+import math
+import socket
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -19,13 +21,14 @@ import optuna
 from optuna.trial import TrialState
 
 from quadmimic.agents.run_dir import RunDirectory
-from quadmimic.assets.storage import runs_dir
+from quadmimic.assets.storage import DATA_DIR_ID, runs_dir
 from quadmimic.experiments.catalog import preset
 from quadmimic.experiments.cells import Cell, expand, run_cell
 from quadmimic.experiments.queue import (
     DEFAULT_HEARTBEAT_S,
     WAIT,
     Log,
+    bind_data_dir,
     claim,
     main_log,
     open_storage,
@@ -38,6 +41,10 @@ from quadmimic.experiments.queue import (
 
 CELL_ATTR = "cell"
 KEY_ATTR = "cell_key"
+# Recorded on each completed cell: where it ran and what its final evaluation said, so the
+# registry alone tells which machine's data directory holds which run.
+HOST_ATTR = "host"
+SUMMARY_ATTR = "summary"
 
 # Training time per env step relative to MuJoCo (README, "What the nightly preset shows"):
 # only the order of the queue depends on it.
@@ -97,6 +104,7 @@ def create_grid(storage, name: str, cells: Iterable[Cell]) -> optuna.Study:
         study = optuna.create_study(
             study_name=name, storage=storage, load_if_exists=True, direction="maximize"
         )
+        bind_data_dir(study)  # before any cell is enqueued: a foreign data dir registers none
         live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
         trials = study.get_trials(deepcopy=False, states=live)
         present = {t.user_attrs.get(KEY_ATTR) for t in trials}
@@ -104,6 +112,17 @@ def create_grid(storage, name: str, cells: Iterable[Cell]) -> optuna.Study:
             if cell.key not in present:
                 study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
     return study
+
+
+def final_summary(final: dict) -> dict[str, float]:
+    """The numbers of a cell's final evaluation (``eval/…``), rounded, for the registry."""
+    return {
+        key: round(float(value), 4)
+        for key, value in final.items()
+        if isinstance(value, (int, float))
+        and not isinstance(value, bool)
+        and math.isfinite(float(value))
+    }
 
 
 def grid_state(study: optuna.Study) -> dict[str, int]:
@@ -115,6 +134,36 @@ def grid_state(study: optuna.Study) -> dict[str, int]:
     )
     counts["cells"] = len({t.user_attrs.get(KEY_ATTR) for t in trials})
     return counts
+
+
+def grid_overview(storage, runs_root: Path | None = None) -> list[dict]:
+    """Per grid in ``storage``: its cells, which are done and on which host, and the done
+    cells whose run directory this machine's data directory lacks (run elsewhere, on a data
+    directory that is not shared)."""
+    root = Path(runs_root or runs_dir())
+    out = []
+    for summary in optuna.get_all_study_summaries(storage, include_best_trial=False):
+        if not summary.study_name.startswith("quadmimic/"):
+            continue  # sweeps and other studies
+        study = optuna.load_study(study_name=summary.study_name, storage=storage)
+        done: dict[str, str] = {}
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
+            done[t.user_attrs.get(KEY_ATTR)] = t.user_attrs.get(HOST_ATTR) or "unknown host"
+        hosts: dict[str, int] = {}
+        for host in done.values():
+            hosts[host] = hosts.get(host, 0) + 1
+        out.append(
+            {
+                "grid": study.study_name,
+                "data_dir_id": study.user_attrs.get(DATA_DIR_ID),
+                "state": grid_state(study),
+                "done_by_host": dict(sorted(hosts.items())),
+                "missing_runs": sorted(
+                    key for key in done if not RunDirectory(root / str(key)).exists()
+                ),
+            }
+        )
+    return out
 
 
 class CellJobs:
@@ -144,7 +193,9 @@ class CellJobs:
             self.after_cell(RunDirectory(self.runs_root / cell.key))
         trial.set_user_attr("result", json.dumps(result, default=str))
         trial.set_user_attr("seconds", time.perf_counter() - began)
-        final = result.get("final", {})
+        final = result.get("final", {}) or {}
+        trial.set_user_attr(HOST_ATTR, socket.gethostname())
+        trial.set_user_attr(SUMMARY_ATTR, final_summary(final))
         clips = final.get("eval/clips") or 1
         study.tell(trial, float(final.get("eval/survived", 0)) / clips)
         log(

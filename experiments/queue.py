@@ -41,7 +41,15 @@ import sqlalchemy
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback, fail_stale_trials
 from optuna.trial import FrozenTrial, TrialState
 
-from quadmimic.assets.storage import data_home, file_lock
+from quadmimic.assets.storage import (
+    DATA_DIR_ID,
+    HOME_ENV,
+    DataDirError,
+    StorageURLError,
+    data_dir_id,
+    data_home,
+    file_lock,
+)
 
 DEFAULT_HEARTBEAT_S = 20
 MAX_RETRIES = 3
@@ -64,20 +72,54 @@ def default_storage_url() -> str:
     return f"sqlite:///{Path(data_home()) / 'registry.db'}"
 
 
+# What SQLAlchemy raises for a URL a user mistyped or a database that is not there: a URL it
+# cannot parse (ArgumentError), an unknown dialect (NoSuchModuleError, a subclass), a server
+# or SQLite file it cannot open (OperationalError, also from the lock's connection); a missing
+# driver (psycopg) is an ImportError.
+_URL_ERRORS = (
+    sqlalchemy.exc.ArgumentError,
+    sqlalchemy.exc.OperationalError,
+    sqlalchemy.exc.InterfaceError,
+    ImportError,
+)
+
+
+def _shown(url: str) -> str:
+    """``url`` for a message, its password masked."""
+    try:
+        return sqlalchemy.engine.make_url(url).render_as_string(hide_password=True)
+    except sqlalchemy.exc.ArgumentError:
+        return url
+
+
 def open_storage(
     url: str | None = None, heartbeat_s: int = DEFAULT_HEARTBEAT_S, grace_s: int | None = None
 ) -> RDBStorage:
-    """The queue's storage; every process of one grid or sweep must use the same heartbeat."""
+    """The queue's storage; every process of one grid or sweep must use the same heartbeat.
+
+    A URL that does not open raises :class:`StorageURLError` naming it (password masked).
+    """
     url = url or default_storage_url()
     engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
-    with registry_lock(url):  # RDBStorage creates the tables of a fresh storage
-        return RDBStorage(
-            url,
-            engine_kwargs=engine_kwargs,
-            heartbeat_interval=heartbeat_s,
-            grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
-            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=MAX_RETRIES),
-        )
+    try:
+        with registry_lock(url):  # RDBStorage creates the tables of a fresh storage
+            return RDBStorage(
+                url,
+                engine_kwargs=engine_kwargs,
+                heartbeat_interval=heartbeat_s,
+                grace_period=grace_s if grace_s is not None else 3 * heartbeat_s,
+                heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(
+                    max_retry=MAX_RETRIES
+                ),
+            )
+    except _URL_ERRORS as exc:
+        reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0]
+        raise StorageURLError(
+            f"--storage {_shown(url)}: cannot open the registry ({type(exc).__name__}: "
+            f"{reason}); expected e.g. sqlite:///PATH or postgresql+psycopg://USER@HOST/DB"
+        ) from exc
+    except OSError as exc:  # the lock file beside a SQLite database (a missing folder, …)
+        raise StorageURLError(f"--storage {_shown(url)}: {exc}") from exc
 
 
 # Any fixed 64-bit key: the PostgreSQL advisory lock every quadmimic process agrees on.
@@ -112,6 +154,34 @@ def registry_lock(url: str) -> Iterator[None]:
     digest = hashlib.sha256(url.encode()).hexdigest()[:16]
     with file_lock(data_home() / ".locks" / f"registry-{digest}.lock"):
         yield
+
+
+def bind_data_dir(study: optuna.Study) -> str:
+    """Tie ``study`` to this machine's data directory, or refuse a foreign one; returns the id.
+
+    The registry holds only keys: the runs, checkpoints and evaluations of a grid or sweep
+    live in the data directory of whichever machine ran them. Every machine working on one
+    study must therefore see one shared data directory (an NFS or cluster mount). The first
+    process to open the study records its data directory's :data:`DATA_DIR_ID` in the study;
+    a process whose data directory has no id or another one raises :class:`DataDirError`
+    instead of training where nobody will find the result. Call under :func:`registry_lock`,
+    so two first openers cannot record two ids.
+    """
+    stored = study.user_attrs.get(DATA_DIR_ID)
+    if stored is None:
+        own = data_dir_id(create=True)
+        study.set_user_attr(DATA_DIR_ID, own)
+        return own
+    own = data_dir_id()
+    if own != stored:
+        home = data_home()
+        found = f"its {DATA_DIR_ID} is {own}" if own else f"it has no {DATA_DIR_ID} file"
+        raise DataDirError(
+            f"data directory {home} is not the one {study.study_name} was registered with "
+            f"({found}, the registry wants {stored}): mount the registering machine's data "
+            f"directory (its {HOME_ENV}) at {home}, or set {HOME_ENV} to where it is mounted"
+        )
+    return own
 
 
 def storage_url(storage) -> str:

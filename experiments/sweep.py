@@ -25,6 +25,7 @@ same heartbeats:
 from __future__ import annotations
 
 import math
+import socket
 import time
 import warnings
 from dataclasses import dataclass
@@ -48,9 +49,11 @@ from quadmimic.experiments.queue import (
     SKIPPED,
     WAIT,
     Log,
+    bind_data_dir,
     default_storage_url,
     main_log,
     open_storage,
+    registry_lock,
     spawn_workers,
     state_counts,
     work,
@@ -122,14 +125,17 @@ class SweepRequest:
 def open_sweep(request: SweepRequest) -> tuple[optuna.Study, SweepSetup]:
     """Create (or load) the study; a new one gets the paper's constants as its first trial."""
     setup = request.setup()
-    study = optuna.create_study(
-        study_name=request.study or setup.default_study_name(),
-        storage=open_storage(request.storage, request.heartbeat_s),
-        load_if_exists=True,
-        direction="maximize",
-        sampler=setup.make_optuna_sampler(),
-        pruner=setup.make_pruner(),
-    )
+    storage = open_storage(request.storage, request.heartbeat_s)
+    with registry_lock(storage.url):  # one data directory id per study, the first opener's
+        study = optuna.create_study(
+            study_name=request.study or setup.default_study_name(),
+            storage=storage,
+            load_if_exists=True,
+            direction="maximize",
+            sampler=setup.make_optuna_sampler(),
+            pruner=setup.make_pruner(),
+        )
+        bind_data_dir(study)
     stored = study.user_attrs.get("base_key")
     if stored is None:
         for key, value in setup.attrs().items():
@@ -228,6 +234,7 @@ def _one_trial(
     key = config_hash(setup.config(trial.params))
     trial.set_user_attr("run", key)
     trial.set_user_attr("worker", who)
+    trial.set_user_attr("host", socket.gethostname())
     if len(_earlier(study, trial)) >= setup.trials:
         return _skip(study, trial, "surplus: other workers reached the target", log, who)
     duplicate = _duplicate_of(study, trial, key)
