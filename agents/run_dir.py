@@ -210,7 +210,7 @@ class RunDirectory:
     # -- status, final evaluation, lock ------------------------------------------------------
     def status(self) -> dict[str, Any]:
         path = self.path / "status.json"
-        return json.loads(path.read_text()) if path.exists() else {"state": "new"}
+        return _json_object(path) if path.exists() else {"state": "new"}
 
     def set_status(self, **fields: Any) -> None:
         write_atomic(self.path / "status.json", json.dumps(fields, indent=2) + "\n")
@@ -226,7 +226,7 @@ class RunDirectory:
     def final_eval(self) -> dict[str, Any] | None:
         """The summary of the final evaluation on the training clips, if it is stored."""
         path = self.eval_path(FINAL_TAG)
-        return json.loads(path.read_text()) if path.exists() else None
+        return _json_object(path) if path.exists() else None
 
     def lock(self):
         """An exclusive lock on this run (a context manager): one process trains or evaluates
@@ -274,6 +274,18 @@ class RunDirectory:
             shutil.rmtree(final)
         os.replace(tmp, final)
         return final
+
+
+def _json_object(path: Path) -> dict[str, Any]:
+    """A JSON object file of the run; anything else (damaged, a list) is a :class:`RunError`
+    naming the file, not a traceback from whoever reads a key of it."""
+    try:
+        data = json.loads(path.read_text())
+    except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
+        raise RunError(f"{path} is not valid JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise RunError(f"{path} must hold a JSON object, got {type(data).__name__}")
+    return data
 
 
 def resolve_run(spec: str | Path) -> RunDirectory:

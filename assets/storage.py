@@ -48,14 +48,13 @@ def data_home() -> Path:
     traceback from whichever write comes first.
     """
     home = Path(os.environ.get(HOME_ENV) or Path.home() / ".quadmimic").expanduser()
-    if home in _usable:
-        return home
     try:
-        home.mkdir(parents=True, exist_ok=True)
-        # Root passes every permission check, and some file systems refuse only the write
-        # itself (sysfs): so the probe writes a file instead of asking os.access.
-        with tempfile.TemporaryFile(dir=home):
-            pass
+        home.mkdir(parents=True, exist_ok=True)  # each time: a test or a user may remove it
+        if home not in _usable:
+            # Root passes every permission check, and some file systems refuse only the
+            # write itself (sysfs): so the probe writes a file instead of asking os.access.
+            with tempfile.TemporaryFile(dir=home):
+                pass
     except OSError as exc:
         what = "is not a directory" if home.exists() and not home.is_dir() else "is not usable"
         raise DataDirError(

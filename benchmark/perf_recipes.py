@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from quadmimic.agents.recipes import LEVERS
+from quadmimic.envs.config import ConfigError
 
 
 def ablation_jobs(recipe: str, seeds: int) -> list[tuple[str, int, dict[str, Any]]]:
@@ -141,12 +142,19 @@ def plot(results: Sequence[Path], path: Path) -> Path:
     fig, ax = plt.subplots(figsize=(7, 4))
     total = 0
     for file in results:
-        data = json.loads(Path(file).read_text())
-        run = data.get("nightly", data)
-        total = max(total, run["clips"])
-        minutes = [0.0] + [p["wall_s"] / 60 for p in run["curve"]]
-        tracked = [0] + [p["tracked"] for p in run["curve"]]
-        ax.step(minutes, tracked, where="post", label=f"{run['recipe']}, seed {run['seed']}")
+        try:
+            data = json.loads(Path(file).read_text())
+            run = data.get("nightly", data)
+            total = max(total, run["clips"])
+            minutes = [0.0] + [p["wall_s"] / 60 for p in run["curve"]]
+            tracked = [0] + [p["tracked"] for p in run["curve"]]
+            label = f"{run['recipe']}, seed {run['seed']}"
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            # A file that is not a `bench perf learn --json` result: name it, not its key.
+            raise ConfigError(
+                f"{file} is not a `bench perf learn --json` result ({type(exc).__name__}: {exc})"
+            ) from None
+        ax.step(minutes, tracked, where="post", label=label)
     ax.axhline(total, color="grey", lw=0.8, ls=":")
     ax.set_xlabel("wall time (min)")
     ax.set_ylabel(f"clips tracked (of {total})")

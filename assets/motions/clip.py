@@ -187,6 +187,10 @@ def load_clip(path: str | os.PathLike) -> MotionClip:
         raise ClipFormatError(f"{where}: not a quadmimic clip file ({exc})") from exc
     if "meta" not in contents:
         raise ClipFormatError(f"{where}: missing 'meta' entry (not a quadmimic clip file)")
+    # NpzFile hands a member without the .npy suffix back as raw bytes: a zip renamed .npz.
+    raw = sorted(key for key, value in contents.items() if not isinstance(value, np.ndarray))
+    if raw:
+        raise ClipFormatError(f"{where}: {raw} are not .npy arrays (not a quadmimic clip file)")
     try:
         meta = json.loads(contents["meta"].tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
