@@ -150,7 +150,7 @@ def test_a_train_config_that_is_a_directory(tmp_path, home):
 @pytest.mark.parametrize("url", ["notaurl://x", "::::", "mysql://u@h/db", "sqlite:///FILE/r.db"])
 @pytest.mark.parametrize("command", ["run", "worker", "sweep", "list"])
 def test_a_storage_url_that_does_not_open(command, url, home, a_file):
-    url = url.replace("/FILE", str(a_file))  # a database below a plain file
+    url = url.replace("FILE", str(a_file))  # a database below a plain file
     args = {
         "run": ["run", "obs_window", "--workers", "0"],
         "worker": ["worker", "obs_window"],
