@@ -79,9 +79,10 @@ def _list_grids(url: str | None) -> None:
     from quadmimic.experiments.grid import grid_overview
     from quadmimic.experiments.queue import default_storage_url, open_storage
 
-    url = url or default_storage_url()
-    if url.startswith("sqlite:///") and not Path(url[len("sqlite:///") :]).exists():
-        return  # no registry yet: creating one just to list nothing would be a side effect
+    if url is None:
+        url = default_storage_url()
+        if not Path(url[len("sqlite:///") :]).exists():
+            return  # no registry yet: creating one just to list nothing would be a side effect
     grids = grid_overview(open_storage(url))
     own = data_dir_id()
     print("\ngrids in the registry:")
