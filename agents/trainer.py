@@ -193,6 +193,11 @@ def train_to_finish(
     """
     run = RunDirectory(run_dir)
     if run.is_finished():
+        if run.final_eval() is None:
+            # Killed between the last checkpoint and the final evaluation: finish that part.
+            from quadmimic.agents.eval_run import evaluate_run
+
+            evaluate_run(run, tag=FINAL_TAG, record=config.record_clips)
         return False
     train(
         config,

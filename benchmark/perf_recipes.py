@@ -130,8 +130,9 @@ def render_ablation(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def plot(results: Sequence[Path], path: Path) -> Path:
-    """Tracked clips over wall time, one line per ``bench perf learn --json`` result."""
+def plot(results: Sequence[Path], path: Path, labels: Sequence[str | None] = ()) -> Path:
+    """Tracked clips over wall time, one line per ``bench perf learn --json`` result; a
+    line is labelled by its recipe and seed unless ``labels`` names it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -141,14 +142,15 @@ def plot(results: Sequence[Path], path: Path) -> Path:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     total = 0
-    for file in results:
+    for index, file in enumerate(results):
         try:
             data = json.loads(Path(file).read_text())
             run = data.get("nightly", data)
             total = max(total, run["clips"])
             minutes = [0.0] + [p["wall_s"] / 60 for p in run["curve"]]
             tracked = [0] + [p["tracked"] for p in run["curve"]]
-            label = f"{run['recipe']}, seed {run['seed']}"
+            given = labels[index] if index < len(labels) else None
+            label = given or f"{run['recipe']}, seed {run['seed']}"
         except (ValueError, KeyError, TypeError, AttributeError) as exc:
             # A file that is not a `bench perf learn --json` result: name it, not its key.
             raise ConfigError(

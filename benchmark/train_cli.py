@@ -138,7 +138,11 @@ def _perf_ablation(args: argparse.Namespace) -> int:
 def _perf_plot_learn(args: argparse.Namespace) -> int:
     from quadmimic.benchmark import perf_recipes
 
-    print(perf_recipes.plot([Path(f) for f in args.results], Path(args.output)))
+    # FILE=LABEL names a line; a plain FILE is labelled by its recipe and seed.
+    pairs = [item.partition("=") for item in args.results]
+    files = [Path(name) for name, _, _ in pairs]
+    labels = [label or None for _, _, label in pairs]
+    print(perf_recipes.plot(files, Path(args.output), labels))
     return 0
 
 
@@ -202,6 +206,6 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     plot = perf_sub.add_parser(
         "plot-learn", help="PNG of tracked clips over wall time from `perf learn --json` files"
     )
-    plot.add_argument("results", nargs="+")
+    plot.add_argument("results", nargs="+", help="result files, each optionally FILE=LABEL")
     plot.add_argument("-o", "--output", required=True)
     plot.set_defaults(func=_perf_plot_learn)
