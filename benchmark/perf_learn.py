@@ -20,7 +20,7 @@ from typing import Any
 
 import torch
 
-from quadmimic.agents.config import train_config
+from quadmimic.agents.config import TrainConfig, train_config
 from quadmimic.agents.eval_run import evaluate_run
 from quadmimic.agents.trainer import train
 
@@ -106,6 +106,16 @@ def _trot(out: Path, minutes: float) -> dict[str, Any]:
     }
 
 
+def _budget_config(
+    clips: str, recipe: str, overrides: dict[str, Any] | None, seed: int
+) -> TrainConfig:
+    """An AMS run on ``clips`` with no iteration limit: the wall-clock budget stops it."""
+    return train_config(
+        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100, "recipe": recipe},
+        {"sampler.name": "ams", "seed": seed, **(overrides or {})},
+    )
+
+
 def _nightly(
     out: Path,
     minutes: float,
@@ -120,10 +130,7 @@ def _nightly(
     wall time, env steps, survived and tracked clips. The clock excludes nothing: the
     evaluations are part of the wall budget, as they are of every training run.
     """
-    config = train_config(
-        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100, "recipe": recipe},
-        {"sampler.name": "ams", "seed": seed, **(overrides or {})},
-    )
+    config = _budget_config(clips, recipe, overrides, seed)
     began = time.perf_counter()
     curve: list[dict[str, Any]] = []
 
@@ -199,10 +206,7 @@ def _generalize(
     The held-out set is the 47 ``validation`` random-mixed clips of 30 s and the 40 s star
     trace at three frictions (the paper's Sec. V-B / V-C checks).
     """
-    config = train_config(
-        {"clips": clips, "iterations": 1_000_000, "checkpoint_every": 100, "recipe": recipe},
-        {"sampler.name": "ams", "seed": seed, **(overrides or {})},
-    )
+    config = _budget_config(clips, recipe, overrides, seed)
     began = time.perf_counter()
     result = train(
         config,

@@ -232,23 +232,11 @@ def work_grid(
 def prepare(request: RunRequest) -> tuple[list[Cell], optuna.Study]:
     """The request's cells, and its grid in the storage (created or extended)."""
     seeds = request.seeds or preset(request.preset).seeds
-    cells = expand(
-        request.experiment,
-        request.preset,
-        seeds,
-        request.backend,
-        request.frictions,
-        recipe=request.recipe,
-    )
+    # The cells and the grid's name come from the same choices.
+    choices = (request.experiment, request.preset, seeds, request.backend, request.frictions)
+    cells = expand(*choices, recipe=request.recipe)
     storage = open_storage(request.storage, request.heartbeat_s)
-    name = grid_name(
-        request.experiment,
-        request.preset,
-        seeds,
-        request.backend,
-        request.frictions,
-        recipe=request.recipe,
-    )
+    name = grid_name(*choices, recipe=request.recipe)
     return cells, create_grid(storage, name, cells)
 
 

@@ -16,24 +16,9 @@ import pytest
 
 from quadmimic.assets.motions.builtin import trot_clip
 from quadmimic.assets.motions.clip import save_clip
+from tests.benchmark.test_train_cli import TINY
 
 TIMEOUT_S = 240
-TINY = [
-    "--clips",
-    "stand_trot",
-    "-o",
-    "num_envs=4",
-    "-o",
-    "iterations=3",
-    "-o",
-    "ppo.n_steps=8",
-    "-o",
-    "ppo.batch_size=32",
-    "-o",
-    "checkpoint_every=2",
-    "-o",
-    "eval.interval=2",
-]
 
 
 def _bench(*args: str, home: Path | str) -> subprocess.CompletedProcess:
