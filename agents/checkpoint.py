@@ -139,7 +139,7 @@ def save_checkpoint(
     arrays = _env_arrays(model, env)
     if arrays:
         buffer = io.BytesIO()
-        np.savez(buffer, **arrays)
+        np.savez_compressed(buffer, **arrays)  # PyBullet world files shrink ~9x
         write_atomic(tmp / "env_state.npz", buffer.getvalue())
     return run.commit_checkpoint(tmp, iteration)
 

@@ -122,6 +122,8 @@ class ClipEvaluator:
         self.task = evaluation_task(task, motions, friction)
         self.num_envs = min(len(motions), config.max_envs)
         self.env = BatchedImitationEnv(self.task, motions, self.num_envs, backend=backend, seed=0)
+        self._backend = backend
+        self._used = False
 
     def run(
         self,
@@ -131,6 +133,15 @@ class ClipEvaluator:
     ) -> EvaluationResult:
         """Evaluate ``policy`` on ``clip_ids`` (all clips by default)."""
         ids = np.arange(len(self.motions)) if clip_ids is None else np.asarray(clip_ids, int)
+        if self._used and getattr(self.env.backend, "hidden_state", False):
+            # Resetting the robots would leave the engine's contact warm starts of the last
+            # evaluation behind, and a result would depend on what ran before it (a resumed
+            # run's evaluator has run less): a new world instead.
+            self.env.close()
+            self.env = BatchedImitationEnv(
+                self.task, self.motions, self.num_envs, backend=self._backend, seed=0
+            )
+        self._used = True
         rows, rollouts = [], {}
         for start in range(0, len(ids), self.num_envs):
             wave = ids[start : start + self.num_envs]

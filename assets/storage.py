@@ -24,6 +24,9 @@ HOME_ENV = "QUADMIMIC_HOME"
 # must see the same data directory (the registry holds cell keys, the runs live here); the
 # registering command records this id in the registry and workers compare theirs with it.
 DATA_DIR_ID = "data_dir_id"
+# A random key, readable by its owner only, that authenticates engine snapshots the runs of
+# this data directory write (PyBullet's world files are parsed by C++ that trusts its input).
+SECRET_KEY = "secret_key"
 
 # Directories already found usable by this process: the write probe runs once per path.
 _usable: set[Path] = set()
@@ -78,6 +81,27 @@ def data_dir_id(create: bool = False) -> str | None:
         return path.read_text().strip() or None
     except FileNotFoundError:
         return None
+
+
+def secret_key() -> bytes:
+    """This data directory's secret (:data:`SECRET_KEY`, 32 random bytes, mode 0600), written
+    once under a lock. Raises :class:`DataDirError` when it exists but cannot be read."""
+    path = data_home() / SECRET_KEY
+    if not path.exists():
+        with file_lock(data_home() / ".locks" / f"{SECRET_KEY}.lock"):
+            if not path.exists():
+                with atomic_target(path) as tmp:
+                    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+                    with os.fdopen(fd, "wb") as f:
+                        os.fchmod(f.fileno(), 0o600)  # a stale temporary may have others
+                        f.write(os.urandom(32))
+    try:
+        key = path.read_bytes()
+    except OSError as exc:
+        raise DataDirError(f"{path} is not readable: {exc.strerror or exc}") from exc
+    if len(key) != 32:
+        raise DataDirError(f"{path} is not a 32-byte key; remove it to make a new one")
+    return key
 
 
 def motions_dir() -> Path:

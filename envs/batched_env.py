@@ -206,9 +206,9 @@ class BatchedImitationEnv:
         history, its last observation and the simulator state.
 
         With :meth:`load_state_dict` (and the RNG and sampler states, which their owners
-        save) a resumed run steps exactly as one that was never stopped. A backend with
-        ``physics_snapshot`` (MuJoCo) restores bit for bit; another resumes from its
-        generalized state.
+        save) a resumed run steps exactly as one that was never stopped: both backends save
+        a ``physics_snapshot`` that restores bit for bit; one that cannot be used (PyBullet's
+        from another data directory) resumes from the generalized state.
         """
         snapshot = getattr(self.backend, "physics_snapshot", None)
         return {
@@ -242,9 +242,8 @@ class BatchedImitationEnv:
         if np.any((clip_ids < 0) | (clip_ids >= len(self.motions))) or np.any(steps < 0):
             raise ValueError("env state: clip ids or steps out of range")
         load = getattr(self.backend, "load_physics_snapshot", None)
-        if load is not None and "physics" in state:
-            load(np.asarray(state["physics"]))
-        else:
+        exact = load is not None and "physics" in state and load(np.asarray(state["physics"]))
+        if not exact:
             self.backend.set_state(np.arange(n), unpack_state(np.asarray(state["sim_state"])))
         self.clip_ids[:] = clip_ids
         self.start_times[:] = state["start_times"]

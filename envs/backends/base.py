@@ -28,6 +28,9 @@ class PhysicsBackend(Protocol):
     """What a simulator provides. Implementations import their engine lazily."""
 
     num_envs: int
+    hidden_state: bool
+    """True when ``set_state`` leaves engine caches (PyBullet's contact warm starts) that the
+    next steps read: then only a new backend, or a physics snapshot, repeats a computation."""
 
     def set_state(self, env_ids: np.ndarray, state: SimState) -> None:
         """Overwrite the state of the given envs (``state`` has len(env_ids) rows)."""
@@ -43,18 +46,21 @@ class PhysicsBackend(Protocol):
 
 
 class ExactStateBackend(Protocol):
-    """A backend whose whole simulator state fits in one array (optional).
+    """A backend that saves its whole simulator state as one array (optional).
 
     :meth:`~quadmimic.envs.batched_env.BatchedImitationEnv.state_dict` uses it to make a
-    resumed run step exactly as the uninterrupted one; a backend without it resumes from its
-    :class:`SimState`, the same robot state up to rounding and the engine's hidden caches.
+    resumed run step exactly as the uninterrupted one; without it (or when a snapshot cannot
+    be used) a run resumes from its :class:`SimState`, the same robot state up to rounding and
+    the engine's hidden caches (contact warm starts).
     """
 
     def physics_snapshot(self) -> np.ndarray:
-        """A copy of every env's full simulator state, (N, nstate) float64."""
+        """A copy of every env's full simulator state (MuJoCo: (N, nstate) float64; PyBullet:
+        authenticated world files, uint8)."""
 
-    def load_physics_snapshot(self, snapshot: np.ndarray) -> None:
-        """Restore what :meth:`physics_snapshot` returned."""
+    def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
+        """Restore what :meth:`physics_snapshot` returned; False, with nothing changed, when
+        this snapshot cannot be used here (the caller sets the generalized state instead)."""
 
 
 @dataclass(frozen=True)

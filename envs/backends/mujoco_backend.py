@@ -28,6 +28,7 @@ class MujocoBackend:
     """N A1 robots in MuJoCo; see :class:`quadmimic.envs.backends.base.PhysicsBackend`."""
 
     name = "mujoco"
+    hidden_state = False  # set_state fixes everything the next step reads
 
     def __init__(self, num_envs: int, params: BackendParams):
         import mujoco
@@ -92,7 +93,8 @@ class MujocoBackend:
         """Every env's mjSTATE_FULLPHYSICS row (time, qpos, qvel): all ``rollout`` starts from."""
         return self._state.copy()
 
-    def load_physics_snapshot(self, snapshot: np.ndarray) -> None:
+    def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
+        """Restore :meth:`physics_snapshot` (always exact: True); ValueError if malformed."""
         snapshot = np.asarray(snapshot, dtype=np.float64)
         if snapshot.shape != self._state.shape or not np.isfinite(snapshot).all():
             raise ValueError(
@@ -100,6 +102,7 @@ class MujocoBackend:
                 f"got {snapshot.shape}"
             )
         self._state[:] = snapshot
+        return True
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, targets: np.ndarray) -> StepContacts:

@@ -32,6 +32,7 @@ core needs more than one process.
 from __future__ import annotations
 
 import os
+import warnings
 import weakref
 
 import numpy as np
@@ -47,6 +48,7 @@ from quadmimic.envs.backends.pybullet_model import (
     slot_group,
     slot_origin,
 )
+from quadmimic.envs.backends.pybullet_snapshot import pack, restore_world, save_world, unpack
 from quadmimic.envs.state import STATE_SIZE, STATE_SLICES, SimState, pack_state, unpack_state
 
 # Beyond this a position is not a simulation any more (slots span at most a few km).
@@ -90,6 +92,9 @@ class PybulletWorld:
         self.plane = configure_world(pybullet, cid, params)
         self.bodies = np.full(self.num, -1, dtype=np.int64)
         self._env_of_body: dict[int, int] = {}
+        # Envs whose robots were rebuilt, in order: removing and re-adding bodies reorders
+        # Bullet's internal arrays, which a world file assumes; a restore replays these.
+        self._rebuilds: list[int] = []
         for k in range(self.num):
             self._load_robot(k)
         self._poisoned = np.zeros(self.num, dtype=bool)
@@ -108,6 +113,7 @@ class PybulletWorld:
         if old >= 0:
             p.removeBody(old, physicsClientId=cid)
             del self._env_of_body[old]
+            self._rebuilds.append(k)
         group = slot_group(int(self.slots[k]))
         body, self.layout = load_robot_body(p, cid, self._urdf, self.origin[k], group, self.layout)
         self.bodies[k] = body
@@ -182,6 +188,42 @@ class PybulletWorld:
         block[:, STATE_SLICES["base_ang_vel"]] = ang
         block[:, STATE_SLICES["joint_vel"]] = joints[:, :, 1]
         self.state[ids] = block
+
+    def snapshot(self) -> bytes:
+        """This world whole (robots, contact manifolds, the robots rebuilt so far, envs
+        awaiting a diverged report) as bytes for :meth:`restore`."""
+        header = np.concatenate([[len(self._rebuilds)], self._rebuilds, self.bodies])
+        return (
+            header.astype("<i8").tobytes()
+            + self._poisoned.astype(np.uint8).tobytes()
+            + save_world(self._p, self.client)
+        )
+
+    def restore(self, blob: bytes) -> bool:
+        """Restore :meth:`snapshot`'s ``blob`` (authenticated by the caller): the saved
+        world's robot rebuilds are replayed first, so Bullet's arrays are in the order the
+        world file assumes. False for another env count or a world whose own rebuilds are not
+        the saved ones' start; the caller then sets every env's state itself."""
+        count = int(np.frombuffer(blob, dtype="<i8", count=1)[0]) if len(blob) >= 8 else -1
+        size = 8 * (1 + count + self.num) + self.num
+        if count < 0 or len(blob) <= size:
+            return False
+        head = np.frombuffer(blob, dtype="<i8", count=1 + count + self.num)
+        rebuilds, bodies = head[1 : 1 + count], head[1 + count :]
+        done = len(self._rebuilds)
+        if done > count or rebuilds[:done].tolist() != self._rebuilds:
+            return False
+        if np.any((rebuilds < 0) | (rebuilds >= self.num)):
+            return False
+        for k in rebuilds[done:].tolist():
+            self._load_robot(k)
+        if not np.array_equal(bodies, self.bodies):
+            return False
+        poisoned = np.frombuffer(blob, dtype=np.uint8, count=self.num, offset=size - self.num)
+        restore_world(self._p, self.client, blob[size:])
+        self._poisoned[:] = poisoned.astype(bool)
+        self.read_state()
+        return True
 
     # -- stepping ----------------------------------------------------------------------------
     def _joint_states(self, bodies: list[int]) -> tuple[np.ndarray, np.ndarray]:
@@ -292,6 +334,7 @@ class PybulletBackend:
     """
 
     name = "pybullet"
+    hidden_state = True  # contact manifolds (warm starts) outlive set_state
 
     def __init__(self, num_envs: int, params: BackendParams):
         import pybullet  # noqa: F401  (fail here, not in a worker, when it is missing)
@@ -328,6 +371,30 @@ class PybulletBackend:
     def get_state(self) -> SimState:
         """Copies of the states after the last ``set_state`` or ``step`` (no engine call)."""
         return unpack_state(self._state)
+
+    def physics_snapshot(self) -> np.ndarray:
+        """Every world whole, authenticated (:mod:`~quadmimic.envs.backends.pybullet_snapshot`)."""
+        if self._world is not None:
+            return pack([self._world.snapshot()])
+        return pack(self._pool.snapshot())
+
+    def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
+        """Restore :meth:`physics_snapshot`; False, with nothing changed, for a snapshot this
+        data directory did not write for these worlds (the caller then sets the generalized
+        state)."""
+        worlds = 1 if self._world is not None else len(self._pool.bounds)
+        blobs = unpack(snapshot, worlds)
+        if blobs is None:
+            warnings.warn(
+                "the PyBullet snapshot of this checkpoint was not written by this data "
+                "directory (or for another worker count): resuming from the saved robot "
+                "states, close to but not bit-identical with an uninterrupted run",
+                stacklevel=2,
+            )
+            return False
+        if self._world is not None:
+            return self._world.restore(blobs[0])
+        return self._pool.restore(blobs)
 
     def step(self, targets: np.ndarray) -> StepContacts:
         """Hold PD targets (N, 12) for one control step (all substeps)."""

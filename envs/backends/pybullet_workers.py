@@ -56,7 +56,8 @@ def _views(buffers, num_envs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _worker_main(conn, buffers, num_envs: int, lo: int, hi: int, params: BackendParams) -> None:
-    """Serve ``("step",)``, ``("set", local_ids)`` and ``("close",)`` for envs lo..hi-1."""
+    """Serve ``("step",)``, ``("set", local_ids)``, ``("snapshot",)``, ``("restore", blob)``
+    and ``("close",)`` for envs lo..hi-1."""
     state, targets, flags = _views(buffers, num_envs)
     try:
         world = PybulletWorld(params, np.arange(lo, hi), state=state[lo:hi])
@@ -74,6 +75,7 @@ def _worker_main(conn, buffers, num_envs: int, lo: int, hi: int, params: Backend
             if message[0] == "close":
                 break
             try:
+                reply = None
                 if message[0] == "step":
                     bad, foot, diverged = world.step(targets[lo:hi])
                     flags[lo:hi, 0] = bad
@@ -82,9 +84,13 @@ def _worker_main(conn, buffers, num_envs: int, lo: int, hi: int, params: Backend
                 elif message[0] == "set":
                     ids = message[1]
                     world.set_state(ids, state[lo + ids])
+                elif message[0] == "snapshot":
+                    reply = world.snapshot()
+                elif message[0] == "restore":
+                    reply = world.restore(message[1])
                 else:
                     raise ValueError(f"unknown command {message[0]!r}")
-                conn.send(("ok", None))
+                conn.send(("ok", reply))
             except Exception:
                 conn.send(("error", traceback.format_exc()))
     finally:
@@ -140,8 +146,9 @@ class WorkerPool:
     def pids(self) -> list[int]:
         return [proc.pid for proc in self._procs]
 
-    def _collect(self, conns) -> None:
-        errors = []
+    def _collect(self, conns) -> list:
+        """Every worker's answer, in order; raises :class:`WorkerError` if one failed."""
+        errors, replies = [], []
         for conn in conns:
             try:
                 status, detail = conn.recv()
@@ -149,8 +156,10 @@ class WorkerPool:
                 status, detail = "error", _EXITED
             if status != "ok":
                 errors.append(detail)
+            replies.append(detail)
         if errors:
             raise WorkerError("PyBullet worker failed:\n" + "\n".join(errors))
+        return replies
 
     def set_state(self, env_ids: np.ndarray, rows: np.ndarray) -> None:
         self.state[env_ids] = rows
@@ -169,6 +178,19 @@ class WorkerPool:
         self._collect(self._conns)
         flags = self._flags.astype(bool)
         return flags[:, 0], flags[:, 1:5], flags[:, 5]
+
+    def snapshot(self) -> list[bytes]:
+        """Each worker's :meth:`PybulletWorld.snapshot`, in shard order."""
+        for conn in self._conns:
+            conn.send(("snapshot",))
+        return self._collect(self._conns)
+
+    def restore(self, blobs: list[bytes]) -> bool:
+        """Restore :meth:`snapshot`'s blobs; False if any shard's robots differ from the saved
+        ones (the caller then sets every env's generalized state, the same in each shard)."""
+        for conn, blob in zip(self._conns, blobs, strict=True):
+            conn.send(("restore", blob))
+        return all(self._collect(self._conns))
 
     def close(self) -> None:
         finalizer = getattr(self, "_finalizer", None)

@@ -294,3 +294,17 @@ def test_bench_eval_of_a_checkpoint_gives_the_training_evaluation(base):
     that iteration: the per-clip tables agree to the last digit."""
     training = (base / "eval" / "training" / "iter_000004.csv").read_text()
     assert (base / "eval" / "final.csv").read_text() == training
+
+
+@pytest.mark.parametrize("threads", [1, 2], ids=["in_process", "two_workers"])
+def test_a_resumed_pybullet_run_is_the_uninterrupted_run(threads, tmp_path):
+    """PyBullet's world file (contact warm starts included) is in the checkpoint too."""
+    pytest.importorskip("pybullet")
+    config = train_config({**TINY, "backend": "pybullet"}, {"task.sim.num_threads": threads})
+    base = tmp_path / "base"
+    train(config, base, progress=False)
+    with np.load(base / "checkpoints" / "iter_000002" / "env_state.npz") as data:
+        assert data["env/physics"].dtype == np.uint8
+    run = copy_run(base, tmp_path / "resumed", keep_up_to=2)
+    train(config, run, resume=True, progress=False)
+    assert_same_tables(base, run)

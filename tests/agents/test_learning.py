@@ -32,5 +32,7 @@ def test_ppo_learns_to_follow_the_trot(tmp_path):
         f"curve {evals['eval/com_error'].round(2).tolist()}"
     )
     # Reward rises with tracking: the last iterations earn more per step than the first.
+    # Iteration 1 is left out: its episodes all start together at the clip's standing first
+    # frame and none has fallen behind yet, so it earns more than any untrained one after it.
     rewards = result.metrics["train/reward_mean"]
-    assert rewards.iloc[-10:].mean() > rewards.iloc[:10].mean() * 1.2
+    assert rewards.iloc[-10:].mean() > rewards.iloc[1:11].mean() * 1.2
