@@ -28,9 +28,11 @@ def motions() -> MotionLibrary:
 
 @pytest.fixture(scope="session")
 def shared_motions() -> Path:
-    path = SHARED / "motions"
+    """The real motion files: ``$QUADMIMIC_REAL_MOTIONS``, else ``shared/motions`` beside
+    the checkout (the ``real`` dataset's setting)."""
+    path = Path(os.environ.get("QUADMIMIC_REAL_MOTIONS") or SHARED / "motions")
     if not path.is_dir():
-        pytest.skip(f"shared motion data not found at {path}")
+        pytest.skip(f"shared motion data not found at {path} (set QUADMIMIC_REAL_MOTIONS)")
     return path
 
 

@@ -1,7 +1,9 @@
 """Import real motion files as A1 clips (``bench motions import``).
 
-Formats (sample files of both, and their licences, are kept outside the repository in
-``../shared/motions/``; everything needed to read them is described here):
+Formats (sample files of each, and their licences, are kept outside the repository, in
+``../shared/motions/`` and the pybullet wheel; everything needed to read them is described
+here and in :mod:`quadmimic.assets.motions.deepmimic`). Without ``fmt``,
+:func:`detect_format` tells them apart by their content.
 
 - ``dog-keypoints``: dog motion capture, one frame per line, 81 comma-separated numbers
   (27 keypoints x xyz, metres, **y-up**, 60 Hz; a trailing comma is allowed). Hips are
@@ -14,24 +16,29 @@ Formats (sample files of both, and their licences, are kept outside the reposito
   ``NAME``; ``--trim auto`` reads its trim points from ``dog_clips_info.txt`` beside it: a
   header line, then rows ``original_name new_name [start_s (start_frame) [end_s
   (end_frame)]]`` whose frame numbers in parentheses are used (:func:`read_trim_points`).
+  The files say nothing about looping: ``--cycles`` / ``--duration`` repeat one as a cycle
+  carried forward by its own displacement (``--cycle-offset`` to choose otherwise).
 - ``motion-imitation``: the JSON clips of Peng et al. 2020 for the Laikago (``--robot
   laikago``): an object with ``FrameDuration`` (s) and ``Frames``, each frame 19 numbers
   [root xyz, root quaternion xyzw, 12 joint angles FR, FL, RR, RL x (hip, upper, lower)];
-  ``LoopMode`` is kept in the clip's info, ``EnableCycleOffsetPosition`` / ``Rotation`` are
-  ignored. The values are set directly on ``pybullet_data/laikago/laikago_toes_limits.urdf``
-  (shipped with pybullet), whose base frame is not the A1's (upright it is z forward, y up,
-  x left: the root quaternion of a standing frame is about (0.5, 0.5, 0.5, 0.5)) and whose
-  joint zeros and directions differ, so the angles are not copied: the Laikago's own hips
-  and toes are found by forward kinematics (pybullet, DIRECT mode), then retargeted like
-  the dog; the lateral offset is corrected by the Laikago's own (scaled) hip-to-toe offset,
+  ``LoopMode`` (``Wrap`` or ``Clamp``) and ``EnableCycleOffsetPosition`` / ``Rotation``
+  say how ``--cycles`` / ``--duration`` repeat it (:mod:`quadmimic.assets.motions.loops`).
+  The values are set directly on ``pybullet_data/laikago/laikago_toes_limits.urdf``, whose
+  base frame and joint zeros are not the A1's, so the Laikago's hips and toes are found by
+  forward kinematics (:mod:`quadmimic.assets.motions.laikago`), then retargeted like the
+  dog; the lateral offset is corrected by the Laikago's own (scaled) hip-to-toe offset,
   since its toes already sit outside its hips.
+- ``deepmimic``: the Laikago walk in pybullet's data (``data/motions/laikago_walk.txt``):
+  per-frame durations, ``"Loop": "wrap"``, z-up heading +y, motor angles
+  (:mod:`quadmimic.assets.motions.deepmimic`).
 
+Looping (``cycles`` or ``duration``) repeats the source cycle before retargeting, so stance
+phases that span a join get one foot lock; ``duration`` then cuts the clip to that length.
 Any problem with a file raises :class:`ClipFormatError` naming the file and what is wrong.
 """
 
 from __future__ import annotations
 
-import functools
 import json
 import math
 import os
@@ -46,69 +53,138 @@ from quadmimic.assets.motions.clip import (
     ClipFormatError,
     MotionClip,
 )
+from quadmimic.assets.motions.deepmimic import read_deepmimic
+from quadmimic.assets.motions.laikago import (
+    LAIKAGO_FRAME_WIDTH,
+    laikago_config,
+    laikago_keypoints,
+)
+from quadmimic.assets.motions.loops import LoopSpec, cycles_for, head, loop_keypoints
 from quadmimic.assets.motions.retarget import Keypoints, RetargetConfig, retarget_keypoints
+from quadmimic.assets.validation import require_finite_range
 
-FORMATS = ("dog-keypoints", "motion-imitation")
+__all__ = ["import_motion", "laikago_config", "read_dog_keypoints", "read_motion_imitation"]
+
+FORMATS = ("dog-keypoints", "motion-imitation", "deepmimic")
 ROBOTS = ("laikago",)
+IMPORTER_VERSION = 2
+"""Recorded in every imported clip's info: 2 added loops, DeepMimic files and reach limits."""
+CYCLE_OFFSETS = ("file", "none", "position", "heading")
+"""``file``: what the file says (dog captures: position); ``heading``: position and turn."""
+MAX_DURATION = 3600.0
+"""s: an hour of looped motion is beyond any evaluation (and 216,000 frames at 60 Hz)."""
 DOG_FPS = 60.0
 DOG_CLIPS_INFO = "dog_clips_info.txt"
 DOG_NUM_KEYPOINTS = 27
 # Upstream lists FR, RR, FL, RL; these are reordered to the A1's FR, FL, RR, RL.
 DOG_HIPS = (6, 11, 16, 20)
 DOG_TOES = (10, 15, 19, 23)
-LAIKAGO_URDF = ("laikago", "laikago_toes_limits.urdf")
-LAIKAGO_FRAME_WIDTH = 19
-_LAIKAGO_JOINTS = (0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14)  # pybullet joint indices
-_LAIKAGO_HIP_LINKS = (0, 4, 8, 12)
-_LAIKAGO_TOE_LINKS = (3, 7, 11, 15)
 FRAME_DURATION_RANGE = (1.0 / FPS_RANGE[1], 1.0 / FPS_RANGE[0])
 """s per frame: the clip format's fps range, 1 Hz to 1 kHz."""
 MAX_SOURCE_VALUE = MAX_ROOT_DISTANCE
 """Any coordinate or angle of a source file: metres from the origin bound everything."""
 
 
+def detect_format(path: str | os.PathLike) -> str:
+    """The format of a motion file from its content: JSON with ``FrameDuration`` is
+    motion-imitation, JSON whose frames carry their own durations (``Loop``) is DeepMimic,
+    comma-separated rows are dog keypoints."""
+    path = Path(path)
+    text = _read_text(path)
+    if not text.lstrip().startswith("{"):
+        return "dog-keypoints"
+    try:
+        data = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise ClipFormatError(f"{path}: looks like JSON but does not parse ({exc})") from exc
+    if isinstance(data, dict) and "FrameDuration" in data:
+        return "motion-imitation"
+    if isinstance(data, dict) and "Frames" in data and "Loop" in data:
+        return "deepmimic"
+    raise ClipFormatError(
+        f"{path}: cannot tell its format (JSON without 'FrameDuration' or 'Loop'); "
+        f"pass --format ({', '.join(FORMATS)})"
+    )
+
+
+def _loop_spec(file_loop: LoopSpec | None, cycle_offset: str, source: str) -> LoopSpec:
+    if cycle_offset not in CYCLE_OFFSETS:
+        raise ValueError(f"unknown cycle offset {cycle_offset!r} (known: {CYCLE_OFFSETS})")
+    if cycle_offset == "file":
+        return file_loop or LoopSpec("wrap", offset_position=True)
+    if file_loop is not None and file_loop.mode != "wrap":
+        raise ClipFormatError(f"{source}: the clip does not loop (loop mode {file_loop.mode!r})")
+    return LoopSpec("wrap", cycle_offset != "none", cycle_offset == "heading")
+
+
+def _read(path: Path, fmt: str, robot: str | None) -> tuple[Keypoints, dict, LoopSpec | None]:
+    if fmt == "dog-keypoints":
+        if robot is not None:
+            raise ValueError(f"--robot applies to Laikago files, not {fmt}")
+        return read_dog_keypoints(path), {}, None
+    robot = robot or "laikago"
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r} for {fmt} clips (supported: {ROBOTS})")
+    if fmt == "deepmimic":
+        return read_deepmimic(path)
+    keypoints, info = read_motion_imitation(path)
+    return keypoints, info, motion_imitation_loop(info)
+
+
 def import_motion(
     path: str | os.PathLike,
-    fmt: str,
+    fmt: str | None = None,
     robot: str | None = None,
     motion_type: str = "imported",
     name: str | None = None,
     config: RetargetConfig | None = None,
     trim: str | tuple[int, int | None] | None = None,
+    cycles: int | None = None,
+    duration: float | None = None,
+    cycle_offset: str = "file",
 ) -> MotionClip:
-    """Read ``path`` in format ``fmt`` and retarget it onto the A1.
+    """Read ``path`` in format ``fmt`` (None: :func:`detect_format`) and retarget it.
 
     ``trim`` keeps source frames ``[start, end)`` (``end`` None: to the end); ``"auto"``
     takes them from ``dog_clips_info.txt`` beside the file (its trim points; a session
-    without any is kept whole).
+    without any is kept whole). ``cycles`` repeats a looping clip that many times,
+    ``duration`` (s) as often as needed and cuts it to that length; ``cycle_offset``
+    overrides the file's cycle offsets (:data:`CYCLE_OFFSETS`).
     """
     path = Path(path)
+    fmt = detect_format(path) if fmt is None else fmt
     if fmt not in FORMATS:
         raise ClipFormatError(f"{path}: unknown format {fmt!r} (known: {', '.join(FORMATS)})")
     if motion_type not in MOTION_TYPES:
         raise ValueError(f"unknown motion type {motion_type!r} (known: {', '.join(MOTION_TYPES)})")
-    if fmt == "dog-keypoints":
-        if robot is not None:
-            raise ValueError(f"--robot applies to motion-imitation files, not {fmt}")
-        keypoints, info = read_dog_keypoints(path), {}
-    else:
-        robot = robot or "laikago"
-        if robot not in ROBOTS:
-            raise ValueError(
-                f"unknown robot {robot!r} for motion-imitation clips (supported: "
-                f"{', '.join(ROBOTS)})"
-            )
-        keypoints, info = read_motion_imitation(path)
+    if cycles is not None and duration is not None:
+        raise ValueError("give --cycles or --duration, not both")
+    if duration is not None:
+        require_finite_range("--duration", duration, 0.0, MAX_DURATION, "s", lo_open=True)
+    keypoints, info, file_loop = _read(path, fmt, robot)
+    if fmt != "dog-keypoints":
         config = config or laikago_config()
     clip_name = name or _default_name(path)
     if trim is not None:
         start, end = read_trim_points(path) if trim == "auto" else trim
         keypoints = _trimmed(keypoints, start, end)
         info["source_frames"] = [start, end]
-    info = {"source_file": path.name, "source_format": fmt, **info}
-    if robot:
-        info["source_robot"] = robot
-    return retarget_keypoints(keypoints, clip_name, motion_type, config, info).clip
+    if cycles is not None or duration is not None:
+        spec = _loop_spec(file_loop, cycle_offset, str(path))
+        count = cycles if cycles is not None else cycles_for(keypoints, duration)
+        keypoints, info["loop"] = loop_keypoints(keypoints, spec, count)
+    elif file_loop is not None:
+        info["loop"] = {**file_loop.to_json(), "cycles": 1}
+    info = {
+        "source_file": path.name,
+        "source_format": fmt,
+        "importer_version": IMPORTER_VERSION,
+        **info,
+    }
+    if fmt != "dog-keypoints":
+        info["source_robot"] = robot or "laikago"
+    clip = retarget_keypoints(keypoints, clip_name, motion_type, config, info).clip
+    return clip if duration is None else head(clip, duration)
 
 
 def _trimmed(keypoints: Keypoints, start: int, end: int | None) -> Keypoints:
@@ -217,7 +293,13 @@ def _motion_imitation_frames(path: Path) -> tuple[np.ndarray, float, dict]:
         raise ClipFormatError(f"{path}: expected a JSON object with 'Frames'")
     for key in ("FrameDuration", "Frames"):
         if key not in data:
-            raise ClipFormatError(f"{path}: missing key {key!r}")
+            hint = (
+                " (its frames carry their own durations: a DeepMimic file? use --format "
+                "deepmimic, or leave --format out)"
+                if key == "FrameDuration" and "Loop" in data
+                else ""
+            )
+            raise ClipFormatError(f"{path}: missing key {key!r}{hint}")
     duration = data["FrameDuration"]
     if isinstance(duration, bool) or not isinstance(duration, (int, float)):
         raise ClipFormatError(f"{path}: 'FrameDuration' must be a number, got {duration!r}")
@@ -261,59 +343,15 @@ def _motion_imitation_frames(path: Path) -> tuple[np.ndarray, float, dict]:
     if (norms < 1e-6).any():
         raise ClipFormatError(f"{path}: frame {int(np.argmin(norms))} has a zero quaternion")
     extra = {k: data[k] for k in ("LoopMode",) if k in data}
+    mode = extra.get("LoopMode", "Clamp")
+    if not isinstance(mode, str) or mode.lower() not in ("wrap", "clamp"):
+        raise ClipFormatError(f"{path}: 'LoopMode' must be 'Wrap' or 'Clamp', got {mode!r}")
+    for key in ("EnableCycleOffsetPosition", "EnableCycleOffsetRotation"):
+        if key in data:
+            if not isinstance(data[key], bool):
+                raise ClipFormatError(f"{path}: {key!r} must be true or false, got {data[key]!r}")
+            extra[key] = data[key]
     return array, float(duration), extra
-
-
-class _Laikago:
-    """The Laikago in a private pybullet DIRECT client (closed on exit)."""
-
-    def __enter__(self):
-        import pybullet
-        import pybullet_data
-
-        self.p = pybullet
-        self.client = pybullet.connect(pybullet.DIRECT)
-        urdf = Path(pybullet_data.getDataPath()).joinpath(*LAIKAGO_URDF)
-        self.body = pybullet.loadURDF(str(urdf), physicsClientId=self.client)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.p.disconnect(physicsClientId=self.client)
-
-    def keypoints(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        p, c, body = self.p, self.client, self.body
-        p.resetBasePositionAndOrientation(body, frame[:3], frame[3:7], physicsClientId=c)
-        for joint, angle in zip(_LAIKAGO_JOINTS, frame[7:], strict=True):
-            p.resetJointState(body, joint, float(angle), physicsClientId=c)
-        links = _LAIKAGO_HIP_LINKS + _LAIKAGO_TOE_LINKS
-        states = p.getLinkStates(body, links, computeForwardKinematics=1, physicsClientId=c)
-        world = np.array([s[4] for s in states])  # link frame origins = joint positions
-        return world[:4], world[4:]
-
-
-def laikago_keypoints(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Laikago hip joints and toes (T, 4, 3), world, for motion-imitation frames (T, 19)."""
-    with _Laikago() as laikago:
-        pairs = [laikago.keypoints(frame) for frame in frames]  # pybullet FK: one per frame
-    return np.stack([h for h, _ in pairs]), np.stack([t for _, t in pairs])
-
-
-@functools.lru_cache(maxsize=4)
-def _laikago_lateral_offset(scale: float = RetargetConfig.scale) -> float:
-    """A1 hip-to-thigh offset minus the Laikago's (scaled) sideways hip-to-toe offset."""
-    from quadmimic.assets.robot.model import load_robot
-
-    # Base upright (its frame is z forward, y up, x left): all joints at zero.
-    upright = np.array([0.0, 0.0, 1.0, 0.5, 0.5, 0.5, 0.5] + [0.0] * 12)
-    hips, toes = laikago_keypoints(upright[None])
-    laikago_side = float(np.abs(toes[0, :, 1] - hips[0, :, 1]).mean())
-    return float(np.abs(load_robot().joint_origin[:, 1, 1]).mean() - scale * laikago_side)
-
-
-def laikago_config(scale: float = RetargetConfig.scale) -> RetargetConfig:
-    """The retargeting config for Laikago clips: its toes already sit outside its hips, so
-    the sideways offset is the A1's hip-to-thigh offset minus the Laikago's (scaled)."""
-    return RetargetConfig(scale=scale, lateral_offset=_laikago_lateral_offset(scale))
 
 
 def read_motion_imitation(path: str | os.PathLike) -> tuple[Keypoints, dict]:
@@ -322,3 +360,12 @@ def read_motion_imitation(path: str | os.PathLike) -> tuple[Keypoints, dict]:
     frames, duration, extra = _motion_imitation_frames(path)
     hips, toes = laikago_keypoints(frames)
     return Keypoints(hips=hips, toes=toes, fps=1.0 / duration, source=str(path)), extra
+
+
+def motion_imitation_loop(info: dict) -> LoopSpec:
+    """The loop a motion-imitation clip declares (its ``LoopMode`` and cycle offsets)."""
+    return LoopSpec(
+        "wrap" if str(info.get("LoopMode", "Clamp")).lower() == "wrap" else "clamp",
+        bool(info.get("EnableCycleOffsetPosition", False)),
+        bool(info.get("EnableCycleOffsetRotation", False)),
+    )

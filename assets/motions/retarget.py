@@ -42,7 +42,10 @@ Pipeline (all frames at once; loops only over legs, contact runs and solver iter
    low-passed at ``trunk_cutoff_hz`` = 3 Hz); a stance foot that cannot reach down lifts in
    place, one that still cannot hold its lock becomes a short step
    (``info["unheld_contact_frames"]``);
-7. the root is lifted wherever a foot, knee or trunk corner would still be below the ground
+7. where a source foot was out of reach, the IK can jump off a joint bound in one frame:
+   leg steps over ``max_joint_speed`` are blended over the frames around them
+   (:mod:`quadmimic.assets.motions.retarget_speed`; ``info["reach_adjusted_frames"]``);
+8. the root is lifted wherever a foot, knee or trunk corner would still be below the ground
    (a smoothed lift that never undershoots).
 """
 
@@ -69,6 +72,7 @@ from quadmimic.assets.motions.retarget_ik import (
     bounded_leg_ik,
     whole_body_ik,
 )
+from quadmimic.assets.motions.retarget_speed import limit_joint_speed
 from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER
 from quadmimic.assets.robot.ik import leg_ik
 from quadmimic.assets.robot.kinematics import forward_kinematics, trunk_corners
@@ -119,13 +123,17 @@ class RetargetConfig:
     """A knee (calf joint) lower than this raises its hip pair's floor and the fit runs again."""
     knee_iterations: int = 5
     """At most this many such refits: each raises the floor by the deficit, so few suffice."""
+    max_joint_speed: float = 24.0
+    """rad/s: a leg step faster than this (an out-of-reach foot's IK jumping off a joint
+    bound) is blended away (:mod:`quadmimic.assets.motions.retarget_speed`); the generator's
+    limit, under the quality check's 28.6 rad/s."""
 
     def __post_init__(self) -> None:
         values = {f.name: getattr(self, f.name) for f in fields(self)}
         if values["lateral_offset"] is None:  # None: the A1's own offset
             del values["lateral_offset"]
         require_numbers("RetargetConfig", values)
-        for name in ("scale", "fps", "cutoff_hz", "trunk_cutoff_hz"):
+        for name in ("scale", "fps", "cutoff_hz", "trunk_cutoff_hz", "max_joint_speed"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"RetargetConfig.{name} must be positive")
         if not 0.0 <= self.ground_percentile <= 100.0:
@@ -381,6 +389,8 @@ def retarget_keypoints(
             break
         floors = floors + cover(pair_deficit, fps) + 1e-3
 
+    # An out-of-reach foot's IK jumps off a joint bound in one frame: blend it over a few.
+    joints, adjusted = limit_joint_speed(joints, fps, cfg.max_joint_speed)
     # Whatever still reaches below the ground (a clipped joint, a steep trunk) lifts the root.
     _, depth = _knee_and_depth(robot, pos, quat, joints)
     pos = pos.copy()
@@ -393,6 +403,7 @@ def retarget_keypoints(
             "source_transform": transform,
             "source_fps": keypoints.fps,
             "unheld_contact_frames": int((contacts & ~held).sum()),
+            "reach_adjusted_frames": adjusted,
         }
     )
     clip = MotionClip(name, motion_type, fps, pos, quat, joints, clip_info, keypoints.source)

@@ -67,3 +67,13 @@ def resample(x: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
     low = np.minimum(np.floor(frames).astype(int), len(x) - 2)
     alpha = (frames - low).reshape(-1, *([1] * (x.ndim - 1)))
     return x[low] + (x[low + 1] - x[low]) * alpha
+
+
+def resample_times(x: np.ndarray, times: np.ndarray, fps_out: float) -> np.ndarray:
+    """Samples ``x`` (T, ...) taken at increasing ``times`` (T,), linearly at ``fps_out`` from
+    ``times[0]``: frames with unequal durations onto the clip's uniform rate."""
+    grid = times[0] + np.arange(math.floor((times[-1] - times[0]) * fps_out + 1e-9) + 1) / fps_out
+    high = np.clip(np.searchsorted(times, grid, side="right"), 1, len(times) - 1)
+    low = high - 1
+    alpha = ((grid - times[low]) / (times[high] - times[low])).reshape(-1, *([1] * (x.ndim - 1)))
+    return x[low] + (x[high] - x[low]) * alpha
