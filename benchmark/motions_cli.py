@@ -1,6 +1,7 @@
 """``bench motions …``: build, check, tabulate and list motion datasets.
 
-bench motions build NAME [--force]        generate a dataset (cached; resumes a killed build)
+bench motions build NAME [--force]        generate a dataset (cached; resumes a killed build);
+                                          ``real`` imports the real motion files instead
 bench motions check SET... [--json]      quality of every clip; exit 1 if any clip fails
 bench motions table [NAME|PATH] [--markdown]   Table I recounted from the clips on disk
 bench motions list                        the known datasets and whether they are built
@@ -21,9 +22,23 @@ from quadmimic.benchmark import motions_import_cli
 USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, *motions_import_cli.USER_ERRORS)
 
 
+def _build_real(force: bool) -> int:
+    from quadmimic.assets.motions import real
+
+    start = time.perf_counter()
+    before = real.real_status()
+    root = real.build_real(force=force)
+    done = "up to date" if before == "built" and not force else "built"
+    seconds = time.perf_counter() - start
+    print(f"real: {done}, {len(real.SOURCES)} clips in {root} ({seconds:.1f} s)")
+    return 0
+
+
 def _build(args: argparse.Namespace) -> int:
     from quadmimic.assets.motions import datasets
 
+    if args.name == "real":
+        return _build_real(args.force)
     spec = datasets.get_spec(args.name)
     before = datasets.dataset_status(spec.name, verify=True)
     start = time.perf_counter()
@@ -50,6 +65,11 @@ def _note_build(target: str) -> None:
 
     if target in datasets.DATASETS and datasets.dataset_status(target) != "built":
         print(f"bench motions: building dataset {target!r} first", file=sys.stderr)
+    if target == "real":
+        from quadmimic.assets.motions import real
+
+        if real.real_status() in ("missing", "stale"):
+            print("bench motions: building dataset 'real' first", file=sys.stderr)
 
 
 def _check(args: argparse.Namespace) -> int:
@@ -92,6 +112,12 @@ def _list(args: argparse.Namespace) -> int:
     for name, spec in datasets.DATASETS.items():
         status = datasets.dataset_status(name)
         print(f"{name:<11} {spec.num_clips:>5} {status:<8} {spec.seed:>6}  {spec.description}")
+    from quadmimic.assets.motions import real
+
+    print(
+        f"{'real':<11} {len(real.SOURCES):>5} {real.real_status():<8} {'-':>6}  the real motion "
+        f"files imported (from {real.real_motions_dir()}, ${real.REAL_MOTIONS_ENV})"
+    )
     print(f"data directory: {datasets.motions_dir()}")
     return 0
 
@@ -101,7 +127,7 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     msub = motions.add_subparsers(dest="motions_command", required=True)
 
     build = msub.add_parser("build", help="generate a dataset into the data directory (cached)")
-    build.add_argument("name", help="dataset name: paper, validation, nightly, smoke")
+    build.add_argument("name", help="dataset name: paper, validation, nightly, smoke, real")
     build.add_argument("--force", action="store_true", help="regenerate every clip")
     build.set_defaults(func=_build)
 

@@ -3,7 +3,8 @@
 A clip set is
 
 - a built-in set: ``trot``, ``stand``, ``stand_trot`` (made from the robot model, no build);
-- a dataset name (:data:`~quadmimic.assets.motions.datasets.DATASETS`; built on first use);
+- a dataset name (:data:`~quadmimic.assets.motions.datasets.DATASETS`, or ``real``: the real
+  motion files, :mod:`~quadmimic.assets.motions.real`; built on first use);
 - a directory of ``.npz`` clips (in its manifest's order, if it has one) or one clip file;
 - ``SET:sel1,sel2``: the clips of ``SET`` whose motion type or name is listed, in ``SET``'s
   order (``validation:star``, ``paper:jump``, ``smoke:trot_000``).
@@ -75,7 +76,7 @@ def resolve_clip(spec: str) -> MotionClip:
     if sep:
         from quadmimic.assets.motions import datasets
 
-        if dataset in datasets.DATASETS:
+        if dataset in datasets.DATASETS or dataset == "real":
             files = datasets.clip_files(dataset, build=False)
             for file in files:
                 if file.stem == clip_name:

@@ -14,6 +14,9 @@ Datasets (all 60 Hz):
   (the paper's held-out long clips; never used in training).
 - ``nightly``: 19 clips of 10 s, every type at least once (the CI training benchmark).
 - ``smoke``: 5 clips of 4 s, for tests.
+
+``real`` (:mod:`quadmimic.assets.motions.real`) is not generated: it imports the real motion
+files of the shared data, and is named by clip sets and ``bench motions`` like these.
 """
 
 from __future__ import annotations
@@ -342,7 +345,13 @@ def _is_dataset_name(name_or_path: str) -> bool:
 
 
 def clip_files(name_or_path: str, build: bool = True) -> list[Path]:
-    """The clip files of a dataset name (built first if ``build``), a directory, or a file."""
+    """The clip files of a dataset name (built first if ``build``), a directory, or a file.
+
+    ``real`` is the dataset of real motion files (:mod:`quadmimic.assets.motions.real`)."""
+    if name_or_path == "real":
+        from quadmimic.assets.motions import real
+
+        return real.clip_files(build)
     if _is_dataset_name(name_or_path):
         spec = get_spec(name_or_path)
         root = motions_dir() / spec.name
