@@ -134,6 +134,7 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
             TRAIN_SET,
             Evaluation("validation", clips="validation"),
             Evaluation("star", clips="star", record=1),
+            Evaluation("real", clips="real"),
         ),
         report=ReportSpec(summary="generalisation", training_curves=False),
     ),

@@ -17,6 +17,7 @@ from quadmimic.agents.config import TrainConfig, config_hash, train_config
 from quadmimic.agents.eval_run import evaluate_run
 from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.agents.trainer import train_to_finish
+from quadmimic.assets.motions.real import RealMotionsMissing
 from quadmimic.envs.backends import available_backends
 from quadmimic.envs.config import to_dict
 from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
@@ -170,15 +171,21 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
             tag = job.tag(iteration)
             if run.eval_path(tag).exists():
                 continue
-            evaluate_run(
-                run,
-                checkpoint=iteration,
-                clips=job.clips,
-                friction=job.friction,
-                backend=job.backend,
-                record_first=job.record,
-                tag=tag,
-            )
+            try:
+                evaluate_run(
+                    run,
+                    checkpoint=iteration,
+                    clips=job.clips,
+                    friction=job.friction,
+                    backend=job.backend,
+                    record_first=job.record,
+                    tag=tag,
+                )
+            except RealMotionsMissing as exc:
+                # Real motion files are public data kept outside the project: a machine
+                # without them still runs every other evaluation (the next run adds this one).
+                done.setdefault("skipped", []).append(f"{tag}: {exc}")
+                continue
             done["evaluated"].append(tag)
     final = run.final_eval()
     if final is not None:

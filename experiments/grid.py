@@ -212,6 +212,8 @@ class CellJobs:
             f"({'trained' if result['trained'] else 'reused'}; "
             f"{len(result['evaluated'])} evaluations)"
         )
+        for skipped in result.get("skipped", []):
+            log(f"{who}: cell {cell.key}: skipped evaluation {skipped}")
         return {"cells": 1, "trained": int(result["trained"])}
 
 

@@ -3,8 +3,9 @@
 An :class:`Experiment` names the training variants it compares (dotted overrides of the
 baseline :class:`~quadmimic.agents.config.TrainConfig`) and the evaluations it needs. A
 :class:`Preset` fixes the budget and which clip set plays each role (``train``,
-``validation``, ``star``, ``multi_jump``). Expanding an experiment under a preset gives cells,
-one per (variant, seed); a cell's training run is addressed by its config's hash, so two
+``validation``, ``star``, ``multi_jump``; ``real`` is the same set under every preset).
+Expanding an experiment under a preset gives cells, one per (variant, seed); a cell's
+training run is addressed by its config's hash, so two
 experiments that ask for the same training share one run.
 """
 
@@ -16,7 +17,10 @@ from typing import Any
 
 from quadmimic.envs.config import require
 
-CLIP_ROLES = ("train", "validation", "star", "multi_jump")
+CLIP_ROLES = ("train", "validation", "star", "multi_jump", "real")
+FIXED_CLIP_SETS = {"real": "real"}
+"""Roles played by the same clip set under every preset (a preset may still name its own):
+``real``, the real motion files (:mod:`quadmimic.assets.motions.real`)."""
 
 
 def by_name(*items: Any) -> dict[str, Any]:
@@ -94,12 +98,12 @@ class Preset:
         object.__setattr__(self, "clips", _frozen_items(self.clips))
         object.__setattr__(self, "overrides", _frozen_items(self.overrides))
         roles = dict(self.clips)
-        missing = [r for r in CLIP_ROLES if r not in roles]
+        missing = [r for r in CLIP_ROLES if r not in roles and r not in FIXED_CLIP_SETS]
         require(not missing, f"preset {self.name}: no clip set for roles {missing}")
         require(self.iterations >= 1 and self.seeds >= 1, f"preset {self.name}: bad budget")
 
     def clip_set(self, role: str) -> str:
-        return dict(self.clips)[role]
+        return {**FIXED_CLIP_SETS, **dict(self.clips)}[role]
 
 
 # The kinds of "here:" summary ``bench report`` writes (quadmimic.reports.report.SUMMARIES):

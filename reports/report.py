@@ -314,17 +314,21 @@ def _sampling(section: Section, figures_dir: Path) -> str:
 def _generalisation(section: Section, figures_dir: Path) -> str:
     group = section.cells
     sentences = [_success_sentence(section)]
-    val = _rate_ci(
-        group, "survived", lambda c: next((c.evaluation(j) for j in c.jobs("validation")), None)
-    )
-    val_t = _rate_ci(
-        group, "tracked", lambda c: next((c.evaluation(j) for j in c.jobs("validation")), None)
-    )
-    if not math.isnan(val[0]):
-        sentences.append(
-            f"validation: survived {format_ci(100 * val[0], 100 * val[1], '{:.0f}')} % "
-            f"(paper ≈ 90 %), tracked {format_ci(100 * val_t[0], 100 * val_t[1], '{:.0f}')} %"
-        )
+    # The held-out generated clips, then the real motion files (when this machine had them).
+    for name, label, paper in (
+        ("validation", "validation", " (paper ≈ 90 %)"),
+        ("real", "real motion", ""),
+    ):
+
+        def first(c, name=name):
+            return next((c.evaluation(j) for j in c.jobs(name)), None)
+
+        val, val_t = _rate_ci(group, "survived", first), _rate_ci(group, "tracked", first)
+        if not math.isnan(val[0]):
+            sentences.append(
+                f"{label}: survived {format_ci(100 * val[0], 100 * val[1], '{:.0f}')} %{paper}, "
+                f"tracked {format_ci(100 * val_t[0], 100 * val_t[1], '{:.0f}')} %"
+            )
     for c in group[:1]:
         for job in c.jobs("star"):
             df = c.evaluation(job)
