@@ -1,8 +1,9 @@
 """Fuzzing the importers' parsers: any file is parsed or raises ClipFormatError.
 
 ``dog-keypoints`` text (rows of random cells: numbers, NaN, inf, huge, words, ragged rows),
-``motion-imitation`` JSON (random objects, frame durations, frames) and the trim-point file
-beside a dog capture. Nothing may raise another exception or hang. Derandomized.
+``motion-imitation`` and ``deepmimic`` JSON (random objects, frame durations, frames, loop
+switches), format detection and the trim-point file beside a dog capture. Nothing may raise
+another exception or hang. Derandomized.
 """
 
 from __future__ import annotations
@@ -15,11 +16,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.motions.deepmimic import DEEPMIMIC_FRAME_WIDTH, deepmimic_frames
 from quadmimic.assets.motions.importers import (
     DOG_CLIPS_INFO,
     DOG_FPS,
+    FORMATS,
     LAIKAGO_FRAME_WIDTH,
     _motion_imitation_frames,
+    detect_format,
     read_dog_keypoints,
     read_trim_points,
 )
@@ -109,12 +113,60 @@ def test_motion_imitation_json_parses_or_raises_a_clip_error(tmp_path, data):
     assert 1e-3 <= duration <= 1.0
 
 
+@st.composite
+def _deepmimic(draw) -> dict:
+    width = draw(st.sampled_from([DEEPMIMIC_FRAME_WIDTH, DEEPMIMIC_FRAME_WIDTH, 19, 44]))
+    value = st.one_of(st.floats(-1.0, 1.0), _NUMBER)
+    frames = [
+        [
+            draw(st.one_of(st.floats(0.01, 0.2), _NUMBER)),
+            *draw(st.lists(value, min_size=width - 1, max_size=width - 1)),
+        ]
+        for _ in range(draw(st.integers(0, 4)))
+    ]
+    data = {
+        "Loop": draw(st.one_of(st.sampled_from(["wrap", "none", "Wrap", "x"]), _NUMBER)),
+        "Frames": draw(st.one_of(st.just(frames), _NUMBER)),
+    }
+    for key in ("EnableCycleOffsetPosition", "EnableCycleOffsetRotation"):
+        if draw(st.booleans()):
+            data[key] = draw(st.one_of(st.booleans(), _NUMBER))
+    return data
+
+
+@FUZZ
+@given(st.one_of(_deepmimic(), _NUMBER, st.lists(st.integers(), max_size=3)))
+def test_deepmimic_json_parses_or_raises_a_clip_error(tmp_path, data):
+    path = tmp_path / "fuzz_walk.txt"
+    path.write_text(json.dumps(data), encoding="utf-8")
+    try:
+        times, frames, loop = deepmimic_frames(path)
+    except ClipFormatError as exc:
+        assert str(path) in str(exc)
+        return
+    assert frames.shape == (len(times), LAIKAGO_FRAME_WIDTH) and len(times) >= 2
+    assert np.isfinite(frames).all() and (np.diff(times) >= 1e-3).all()
+    np.testing.assert_allclose(np.linalg.norm(frames[:, 3:7], axis=1), 1.0)
+    assert loop.mode in ("wrap", "clamp")
+
+
+@FUZZ
+@given(st.one_of(_deepmimic(), _motion_imitation(), _NUMBER))
+def test_format_detection_names_a_format_or_raises_a_clip_error(tmp_path, data):
+    path = tmp_path / "fuzz_any.txt"
+    path.write_text(json.dumps(data), encoding="utf-8")
+    try:
+        assert detect_format(path) in FORMATS
+    except ClipFormatError as exc:
+        assert str(path) in str(exc)
+
+
 @FUZZ
 @given(st.binary(max_size=256))
 def test_random_bytes_are_a_clip_error(tmp_path, data):
     path = tmp_path / "bytes_joint_pos.txt"
     path.write_bytes(data)
-    for parse in (read_dog_keypoints, _motion_imitation_frames):
+    for parse in (read_dog_keypoints, _motion_imitation_frames, deepmimic_frames):
         try:
             parse(path)
         except ClipFormatError:
