@@ -170,9 +170,10 @@ def real_status() -> str:
 
 
 def build_real(force: bool = False) -> Path:
-    """Import every source onto the A1 into ``motions_dir()/real`` (cached); its directory."""
-    from quadmimic.assets.motions.importers import import_motion
+    """Import every source onto the A1 into ``motions_dir()/real`` (cached); its directory.
 
+    A clip a build of the same sources and importer already wrote (its hash as listed) is
+    kept, so a killed or damaged build redoes only what is missing; ``force`` redoes all."""
     root = require_sources()
     identity = _identity(root)
     out = real_dir()
@@ -180,37 +181,20 @@ def build_real(force: bool = False) -> Path:
     with file_lock(out / ".lock"):
         if not force and _built(out, identity):
             return out
+        # Clips a build of the same sources and importer wrote, with their hashes, are kept.
+        previous = _manifest(out) if not force else None
+        kept = {}
+        if previous is not None and previous.get("identity") == identity:
+            kept = {
+                c["file"]: c
+                for c in previous.get("clips", [])
+                if (out / c["file"]).is_file() and _sha256(out / c["file"]) == c["sha256"]
+            }
         (out / MANIFEST).unlink(missing_ok=True)
         entries = []
         for source in SOURCES:
-            clip = import_motion(
-                root / source.file,
-                source.fmt,
-                motion_type=source.motion_type,
-                name=source.name,
-                duration=LOOP_SECONDS if source.loop else None,
-            )
-            path = save_clip(clip, out / f"{source.name}.npz")
-            entries.append(
-                {
-                    "file": path.name,
-                    "name": clip.name,
-                    "motion_type": clip.motion_type,
-                    "duration": clip.duration,
-                    "frames": clip.num_frames,
-                    "sha256": _sha256(path),
-                    "source": {
-                        "file": source.file,
-                        "sha256": _sha256(root / source.file),
-                        "format": source.fmt,
-                        "licence": source.licence[1],
-                        "licence_file": source.licence[0],
-                    },
-                    "importer_version": identity["importer_version"],
-                    "loop": clip.info.get("loop"),
-                    "reach_adjusted_frames": clip.info.get("reach_adjusted_frames", 0),
-                }
-            )
+            file = f"{source.name}.npz"
+            entries.append(kept.get(file) or _import(root, out / file, source, identity))
         manifest = {
             "format": MANIFEST_FORMAT,
             "version": 1,
@@ -222,6 +206,38 @@ def build_real(force: bool = False) -> Path:
         }
         write_atomic(out / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return out
+
+
+def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
+    """Import one source into ``path``; its manifest entry."""
+    from quadmimic.assets.motions.importers import import_motion
+
+    clip = import_motion(
+        root / source.file,
+        source.fmt,
+        motion_type=source.motion_type,
+        name=source.name,
+        duration=LOOP_SECONDS if source.loop else None,
+    )
+    save_clip(clip, path)
+    return {
+        "file": path.name,
+        "name": clip.name,
+        "motion_type": clip.motion_type,
+        "duration": clip.duration,
+        "frames": clip.num_frames,
+        "sha256": _sha256(path),
+        "source": {
+            "file": source.file,
+            "sha256": _sha256(root / source.file),
+            "format": source.fmt,
+            "licence": source.licence[1],
+            "licence_file": source.licence[0],
+        },
+        "importer_version": identity["importer_version"],
+        "loop": clip.info.get("loop"),
+        "reach_adjusted_frames": clip.info.get("reach_adjusted_frames", 0),
+    }
 
 
 def clip_files(build: bool = True) -> list[Path]:

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 
 import pytest
 
@@ -91,3 +92,39 @@ def test_show_finds_a_clip_of_a_built_dataset(tmp_path):
         resolve_clip("smoke/nope")
     out = tmp_path / "smoke.rrd"
     assert main(["motions", "show", f"smoke/{first.stem}", "-o", str(out), "--no-meshes"]) == 0
+
+
+def test_a_looping_clip_imports_to_a_duration_without_a_format(shared_motions, tmp_path, capsys):
+    out = tmp_path / "pace.npz"
+    source = shared_motions / "laikago_clips" / "dog_pace.txt"
+    assert main(["motions", "import", str(source), "--duration", "10", "-o", str(out)]) == 0
+    clip = load_clip(out)
+    assert clip.duration == pytest.approx(10.0) and clip.info["source_format"] == "motion-imitation"
+    printed = capsys.readouterr().out
+    assert "16 cycles of 0.63 s" in printed and "frames adjusted to stay within reach" in printed
+    assert f"{clip.info['reach_adjusted_frames']} of 601 frames" in printed
+
+
+def test_loop_options_on_a_clip_that_does_not_loop_are_one_line(shared_motions, tmp_path, capsys):
+    data = json.loads((shared_motions / "laikago_clips" / "dog_trot.txt").read_text())
+    data["LoopMode"] = "Clamp"
+    clamped = tmp_path / "clamped.txt"
+    clamped.write_text(json.dumps(data))
+    out = tmp_path / "x.npz"
+    assert main(["motions", "import", str(clamped), "--cycles", "3", "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "does not loop" in err and err.count("\n") == 0 and not out.exists()
+    with pytest.raises(SystemExit):  # argparse: both, or a bad count
+        main(["motions", "import", str(clamped), "--cycles", "2", "--duration", "3", "-o", "y"])
+    with pytest.raises(SystemExit):
+        main(["motions", "import", str(clamped), "--duration", "nan", "-o", "y"])
+
+
+def test_the_deepmimic_walk_named_as_motion_imitation_says_which_it_is(tmp_path, capsys):
+    pybullet_data = pytest.importorskip("pybullet_data")
+    walk = f"{pybullet_data.getDataPath()}/data/motions/laikago_walk.txt"
+    args = ["motions", "import", walk, "--format", "motion-imitation", "-o", str(tmp_path / "w")]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "missing key 'FrameDuration'" in err and "--format deepmimic" in err
+    assert err.count("\n") == 0

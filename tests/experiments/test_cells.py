@@ -68,3 +68,32 @@ def test_grid_enqueues_the_longest_cell_first_and_keeps_the_rest_in_order(tmp_pa
     assert keys[1:] == [c.key for c in cells if c.config.backend != "pybullet"]
     create_grid(storage, "g", cells)  # registering again adds nothing
     assert len(study.get_trials()) == len(cells)
+
+
+def test_diverse_evaluates_on_the_real_set_under_every_preset_without_new_hashes():
+    for name in PRESETS:
+        (cell,) = [c for c in expand("diverse", name) if c.seed == 0]
+        real = [job for job in cell.evals if job.evaluation == "real"]
+        assert [job.clips for job in real] == ["real"]
+        # The training run is the one it was: evaluations are not part of the config.
+        assert cell.key == next(c.key for c in expand("action_prior", name) if c.seed == 0)
+
+
+def test_a_cell_without_the_real_files_skips_only_that_evaluation(tmp_path, monkeypatch):
+    from quadmimic.assets.motions.real import RealMotionsMissing
+    from quadmimic.experiments import cells
+
+    done = []
+
+    def evaluate(run, clips, tag, **_):
+        if clips == "real":
+            raise RealMotionsMissing("dataset 'real' needs the real motion files")
+        done.append(tag)
+
+    monkeypatch.setattr(cells, "train_to_finish", lambda *a, **k: False)
+    monkeypatch.setattr(cells, "checkpoint_for", lambda *a: 4)
+    monkeypatch.setattr(cells, "evaluate_run", evaluate)
+    (cell,) = expand("diverse", "smoke")
+    result = cells.run_cell(cell, tmp_path)
+    assert result["evaluated"] == done and len(done) == len(cell.evals) - 1
+    assert [s.split(":")[0] for s in result["skipped"]] == ["real-mujoco-mutrain-iter4"]
