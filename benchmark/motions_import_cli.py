@@ -81,7 +81,9 @@ def import_summary(clip) -> str:
         f"{loop['cycles']} cycles of {loop['cycle_seconds']:.2f} s "
         f"(seam residual {loop['seam_residual_m'] * 1000:.0f} mm)"
         if "cycle_seconds" in loop
-        else f"not looped (loop mode {loop.get('mode', 'none')})"
+        else "one cycle of a looping clip (--duration or --cycles repeat it)"
+        if loop.get("mode") == "wrap"
+        else "not looped"
     )
     reach = info.get("reach_adjusted_frames", 0)
     return (

@@ -60,24 +60,14 @@ import numpy as np
 from quadmimic.assets.motions.clip import MotionClip
 from quadmimic.assets.motions.retarget_contacts import (
     clean_phases,
-    lock_stance,
     run_labels,
-    run_mean,
-    run_median,
 )
 from quadmimic.assets.motions.retarget_filters import cover, gaussian_lowpass, resample, smooth_max
-from quadmimic.assets.motions.retarget_ik import (
-    STANCE_WEIGHTS,
-    SWING_WEIGHTS,
-    bounded_leg_ik,
-    whole_body_ik,
-)
 from quadmimic.assets.motions.retarget_speed import limit_joint_speed
-from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER
-from quadmimic.assets.robot.ik import leg_ik
+from quadmimic.assets.motions.retarget_stance import project_reachable, reachable_locks
 from quadmimic.assets.robot.kinematics import forward_kinematics, trunk_corners
 from quadmimic.assets.robot.model import RobotDescription, load_robot
-from quadmimic.assets.robot.rotations import matrix_to_quat, matrix_to_rotvec, rotvec_to_matrix
+from quadmimic.assets.robot.rotations import matrix_to_quat
 from quadmimic.assets.validation import require_numbers
 
 SIT_MOTION_TYPES = ("sit", "lie")
@@ -184,106 +174,6 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
 
 
-def _project_reachable(
-    robot: RobotDescription,
-    raw: np.ndarray,
-    contacts: np.ndarray,
-    pos: np.ndarray,
-    rot: np.ndarray,
-    quat: np.ndarray,
-    clearance: float,
-    passes: int = 2,
-) -> np.ndarray:
-    """Move foot targets into the A1's bounded workspace (the dog reaches further).
-
-    Each target becomes the foot of the analytic IK clipped to the bounds: not the nearest
-    reachable point, but a continuous function of the target, so a swing that leaves the
-    workspace (a rear leg swept far back, legs crossing in a turn) stays a smooth swing. A
-    swing foot this brings below the swing clearance is raised again and re-projected;
-    contact frames keep their height (the trunk moves for them in :func:`whole_body_ik`).
-    """
-    floor = robot.foot_radius + clearance
-    out = raw
-    for _ in range(passes):
-        feet_base = np.einsum("nji,nlj->nli", rot, out - pos[:, None, :])
-        joints = np.clip(leg_ik(robot, feet_base), JOINT_LOWER, JOINT_UPPER)
-        out = forward_kinematics(robot, pos, quat, joints).feet
-        out[..., 2] = np.where(contacts, raw[..., 2], np.maximum(out[..., 2], floor))
-    return out
-
-
-def _reachable_locks(
-    robot: RobotDescription,
-    raw: np.ndarray,
-    contacts: np.ndarray,
-    labels: np.ndarray,
-    pos: np.ndarray,
-    rot: np.ndarray,
-    fps: float,
-    trunk_cutoff_hz: float,
-    rounds: int = 4,
-    iterations: int = 4,
-    tolerance: float = 1e-3,
-    hold: float = 1e-3,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Foot targets with each contact run locked to one point, and the pose that holds it.
-
-    The lock starts at the run's median. :func:`whole_body_ik` finds how far the trunk has to
-    move (per frame) to keep the locks reachable within the joint bounds; that correction is
-    low-passed (``trunk_cutoff_hz``) so the trunk does not jitter, and the legs are solved
-    again with the trunk fixed. Where a lock is still missed at some frames of its run, the
-    lock moves by the mean miss of those frames (alternating projections onto the frames'
-    reachable sets). Contact frames still more than ``hold`` off their lock are turned into
-    swing frames. Returns targets, trunk position, rotation, joints and the contacts.
-    """
-    locks = run_median(raw[..., :2], labels)
-    weights = np.where(contacts[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
-    targets = lock_stance(raw, contacts, locks, robot.foot_radius)
-    feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
-    joints = bounded_leg_ik(robot, feet_base, weights, rot)
-    for _ in range(rounds):
-        feet = forward_kinematics(robot, pos, matrix_to_quat(rot), joints).feet
-        if not (contacts & (np.linalg.norm(feet[..., :2] - locks, axis=-1) > tolerance)).any():
-            break
-        # Only frames where a foot misses its target need the trunk to move; the rest stay.
-        rows = np.flatnonzero((np.linalg.norm(feet - targets, axis=-1) > tolerance).any(1))
-        pos_w, rot_w = pos.copy(), rot.copy()
-        pos_w[rows], rot_w[rows], _ = whole_body_ik(
-            robot, targets[rows], weights[rows], pos[rows], rot[rows], joints[rows]
-        )
-        shift = gaussian_lowpass(pos_w - pos, fps, trunk_cutoff_hz)
-        turn = matrix_to_rotvec(rot_w @ np.swapaxes(rot, 1, 2))
-        pos = pos + shift
-        rot = rotvec_to_matrix(gaussian_lowpass(turn, fps, trunk_cutoff_hz)) @ rot
-        for _ in range(iterations + 1):
-            feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
-            joints = bounded_leg_ik(robot, feet_base, weights, rot)
-            feet_miss = _miss(robot, pos, rot, joints, locks)
-            # A stance foot the leg cannot reach lifts in place (that is take-off); only a
-            # horizontal miss means the lock itself is out of reach.
-            bad = contacts & (np.linalg.norm(feet_miss, axis=-1) > tolerance)
-            if not bad.any():
-                break
-            locks = locks + run_mean(feet_miss, labels, bad.astype(float))
-            targets = lock_stance(raw, contacts, locks, robot.foot_radius)
-    # Last resort: contact frames that still cannot hold their lock (a leg crossing under a
-    # turning trunk, beyond the hip-roll bound) become swing frames, lifted to the swing
-    # clearance, so the foot steps instead of skating.
-    unheld = contacts & (np.linalg.norm(_miss(robot, pos, rot, joints, locks), axis=-1) > hold)
-    if unheld.any():
-        contacts = contacts & ~unheld
-        targets = lock_stance(raw, contacts, locks, robot.foot_radius)
-        weights = np.where(contacts[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
-        feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
-        joints = bounded_leg_ik(robot, feet_base, weights, rot)
-    return targets, pos, rot, joints, contacts
-
-
-def _miss(robot, pos, rot, joints, locks) -> np.ndarray:
-    """Horizontal foot-to-lock offsets (T, 4, 2) of a pose."""
-    return forward_kinematics(robot, pos, matrix_to_quat(rot), joints).feet[..., :2] - locks
-
-
 def _root_frame(
     hips: np.ndarray, half_length: float, floor_front: np.ndarray, floor_rear: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -377,8 +267,8 @@ def retarget_keypoints(
         a1_hips = pos[:, None, :] + np.einsum("nij,lj->nli", rot, hip_origin)
         raw = a1_hips + (toes - hips) + side[:, None, :] * lateral[None, :, None]
         raw[..., 2] = radius + np.maximum(height, cfg.swing_clearance)
-        raw = _project_reachable(robot, raw, contacts, pos, rot, quat, cfg.swing_clearance)
-        targets, pos, rot, joints, held = _reachable_locks(
+        raw = project_reachable(robot, raw, contacts, pos, rot, quat, cfg.swing_clearance)
+        targets, pos, rot, joints, held = reachable_locks(
             robot, raw, contacts, labels, pos, rot, fps, cfg.trunk_cutoff_hz
         )
         quat = matrix_to_quat(rot)
