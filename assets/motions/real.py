@@ -245,6 +245,7 @@ def clip_files(build: bool = True) -> list[Path]:
     if build:
         out = build_real()
     else:
+        require_sources()  # no files: say that, not "not built"
         out = real_dir()
         if real_status() != "built":
             raise DatasetError(
