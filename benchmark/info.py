@@ -37,6 +37,8 @@ def collect() -> dict[str, Any]:
     except AssetNotFoundError as exc:
         urdf = f"missing: {exc}"
     home = data_home()
+    from quadmimic.assets.motions import real
+
     return {
         "python": platform.python_version(),
         "platform": platform.platform(),
@@ -47,6 +49,8 @@ def collect() -> dict[str, Any]:
         "data_home_from": HOME_ENV + " (default ~/.quadmimic)",
         "motions_dir": str(home / "motions"),
         "runs_dir": str(home / "runs"),
+        "real_motions": str(real.real_motions_dir()),
+        "real_motions_found": real.available(),
     }
 
 
@@ -66,5 +70,7 @@ def render(info: dict[str, Any]) -> str:
         f"data home:    {info['data_home']}   (set by {info['data_home_from']})",
         f"motions:      {info['motions_dir']}",
         f"runs:         {info['runs_dir']}",
+        f"real motions: {info['real_motions']}   ("
+        f"{'found' if info['real_motions_found'] else 'not found'}; set by QUADMIMIC_REAL_MOTIONS)",
     ]
     return "\n".join(lines)

@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -29,6 +30,8 @@ def test_info_json_names_versions_backends_and_data_home(tmp_path):
     assert info["packages"]["mujoco"] and info["packages"]["quadmimic"]
     assert info["data_home"] == str(tmp_path / "home")
     assert info["a1_urdf"].endswith("a1.urdf")
+    real = Path(info["real_motions"])
+    assert info["real_motions_found"] is (real / "laikago_clips" / "hopturn.txt").is_file()
 
 
 def test_perf_env_json_reports_ratios(tmp_path):
