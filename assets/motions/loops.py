@@ -17,9 +17,9 @@ The root here is measured on the source's hip keypoints (their centroid, and the
 the rear-to-front hip axis): what the retargeting builds the A1's trunk from. A real cycle does
 not close exactly (its last frame is not quite its first moved by T, in leg pose or height);
 that residual is spread linearly over the cycle, so each cycle ends exactly where the next
-begins and the correction adds the same small velocity to every frame of a cycle, with no
-step at a join. The velocity across a join is then the source's own wrap-around velocity,
-from its last two frames to its first two.
+begins, and the mismatch of its end and start velocities by a parabola that is zero at both
+ends (:func:`_close`), so the velocity does not step at a join either. Both corrections are
+spread over the whole cycle: a small constant velocity and acceleration, nothing local.
 """
 
 from __future__ import annotations
