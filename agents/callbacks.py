@@ -69,6 +69,7 @@ class IterationCallback(BaseCallback):
         wall_offset: float = 0.0,
         progress: Any = None,
         on_iteration: Callable[[int, dict[str, Any]], bool] | None = None,
+        events: Any = None,
     ):
         super().__init__()
         self.config = config
@@ -80,6 +81,7 @@ class IterationCallback(BaseCallback):
         self.wall_offset = wall_offset
         self.progress = progress
         self.on_iteration = on_iteration
+        self.events = events  # an EventLog: each row again, as TensorBoard scalars
         self.began = time.perf_counter()
         self._rollout_start = self._rollout_end = None
         self._stop = False
@@ -154,6 +156,8 @@ class IterationCallback(BaseCallback):
         row.update(self.sampler.stats())
         row["wall_s"] = self.wall_offset + time.perf_counter() - self.began
         self.metrics.append(row)
+        if self.events is not None:
+            self.events.write(row)
         self._stop = self.on_iteration is not None and bool(self.on_iteration(self.iteration, row))
         if (
             self._stop
@@ -161,6 +165,8 @@ class IterationCallback(BaseCallback):
             or self.iteration >= self.config.iterations
         ):
             self.checkpoint(self.iteration)
+            if self.events is not None:
+                self.events.flush()  # a kill after this keeps every row the checkpoint has
         self._reset_rollout_stats()
         if self.progress is not None:
             self.progress.update(

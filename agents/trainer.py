@@ -9,6 +9,7 @@ written to ``eval/``.
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections.abc import Callable
@@ -18,11 +19,13 @@ from typing import Any
 
 import pandas as pd
 import torch
+from stable_baselines3.common.logger import configure as configure_sb3_logger
 
 from quadmimic.agents.callbacks import IterationCallback, metric_columns
 from quadmimic.agents.checkpoint import restore_latest, save_checkpoint
-from quadmimic.agents.config import TrainConfig
+from quadmimic.agents.config import TrainConfig, save_config
 from quadmimic.agents.evaluate import ClipEvaluator
+from quadmimic.agents.event_log import EVENTS_DIR, EventLog
 from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of, wrap_env
 from quadmimic.agents.progress import Progress
 from quadmimic.agents.run_dir import FINAL_TAG, FINISHED, MetricsTable, RunDirectory, RunError
@@ -68,8 +71,12 @@ def train(
     on_iteration: Callable[[int, dict[str, Any]], bool] | None = None,
     final_evaluation: bool = True,
     allow_failing_clips: bool = False,
+    wandb_project: str | None = None,
 ) -> TrainResult:
     """Train ``config`` in ``run_dir``; ``on_iteration(i, row)`` returning True stops early.
+
+    Metric rows go to ``metrics.csv`` and, as TensorBoard scalars, to ``tensorboard/`` (and
+    to the W&B project ``wandb_project`` if given; it is no part of the config or its hash).
 
     Clips that fail the quality check (:func:`~quadmimic.assets.motions.quality.check_clip`)
     raise :class:`~quadmimic.assets.motions.quality.ClipQualityError` before anything is
@@ -114,6 +121,16 @@ def train(
         model = build_ppo(config, venv)
         metrics.ensure()
         metrics.truncate_after(0)
+    # Without a logger of its own, SB3 makes an empty SB3-<date> folder in the system temp
+    # directory on every learn(); ours lives in the run and writes no files (log_interval is
+    # None; the callback reads its values and our EventLog writes them).
+    model.set_logger(configure_sb3_logger(str(run.path / EVENTS_DIR), []))
+    events = EventLog(
+        run.path,
+        resume_step=start_iteration * config.steps_per_iteration if checkpoint else None,
+        wandb_project=wandb_project,
+        wandb_config=json.loads(save_config(config)) if wandb_project else None,
+    )
     normalizer = normalizer_of(venv)
 
     def policy():
@@ -150,6 +167,7 @@ def train(
         wall_offset,
         bar,
         on_iteration,
+        events,
     )
     remaining = config.total_steps - start_iteration * config.steps_per_iteration
     began = time.perf_counter()
@@ -162,6 +180,7 @@ def train(
                 log_interval=None,
             )
     finally:
+        events.close()
         evaluator.close()
         venv.close()
     stopped_early = callback.iteration < config.iterations

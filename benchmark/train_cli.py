@@ -47,6 +47,10 @@ def _train(args: argparse.Namespace) -> int:
         config = train_config(base, overrides)
         _check_record_clips(config)
         path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
+    if args.wandb:
+        from quadmimic.agents.event_log import require_wandb
+
+        require_wandb()  # before anything is written: a missing package is one line
     print(f"run: {path}")
     result = train(
         config,
@@ -54,6 +58,7 @@ def _train(args: argparse.Namespace) -> int:
         resume=bool(args.resume),
         progress=None,
         allow_failing_clips=args.allow_failing_clips,
+        wandb_project=args.wandb,
     )
     write_recordings(result.run)  # of the clips config.record_clips names, if any
     final = result.run.eval_path(FINAL_TAG)
@@ -158,6 +163,9 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
         "--allow-failing-clips",
         action="store_true",
         help="train even on clips that `bench motions check` fails (refused by default)",
+    )
+    train.add_argument(
+        "--wandb", metavar="PROJECT", help="also log the metrics to this W&B project (needs wandb)"
     )
     add_override_option(train)
     train.set_defaults(func=_train)
