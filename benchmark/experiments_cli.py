@@ -131,6 +131,8 @@ def _report(args: argparse.Namespace) -> int:
 
     recipe_overrides(args.recipe)
     experiments = list(args.experiments)
+    if experiments[:1] == ["serve"]:
+        return _serve(experiments[1:], args)
     if "sweep" in experiments:  # the latest sweep's report
         from quadmimic.reports.sweep_report import build_sweep_report
 
@@ -142,7 +144,32 @@ def _report(args: argparse.Namespace) -> int:
         experiments or ["all"], out_dir=args.out, preset_name=args.preset, recipe=args.recipe
     )
     print(f"report: {path}")
+    if args.html:
+        from quadmimic.reports.html import build_html
+
+        print(f"html: {build_html(path)}")
     _warn_missing_runs()
+    return 0
+
+
+def _serve(folders: list[str], args: argparse.Namespace) -> int:
+    """``bench report serve [DIR]``: serve an HTML report folder until interrupted."""
+    from quadmimic.assets.storage import data_home
+    from quadmimic.reports.serve import make_server, page_url
+
+    if len(folders) > 1:
+        raise ConfigError(f"bench report serve takes one folder, got {len(folders)}")
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port must be in [0, 65535], got {args.port}")
+    folder = Path(folders[0] if folders else args.out or Path(data_home()) / "reports")
+    server = make_server(folder, args.port)
+    print(f"serving {folder} at {page_url(server)} (Ctrl-C stops)", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
     return 0
 
 
@@ -200,10 +227,23 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     _grid_options(worker)
     worker.set_defaults(func=_worker)
 
-    report = sub.add_parser("report", help="markdown + PNG report from stored results")
-    report.add_argument(
-        "experiments", nargs="*", help="experiments, or sweep (default: all with results)"
+    report = sub.add_parser(
+        "report",
+        help="markdown + PNG report from stored results (--html: and a page with replays)",
+        description="bench report [EXPERIMENT ...] [--html]; bench report serve [DIR] [--port P]",
     )
+    report.add_argument(
+        "experiments",
+        nargs="*",
+        help="experiments, or sweep (default: all with results); `serve [DIR]` serves an HTML "
+        "report folder (default: the -o folder, else DATA/reports) on 127.0.0.1",
+    )
+    report.add_argument(
+        "--html",
+        action="store_true",
+        help="also report.html with sortable tables and in-page Rerun replays (+ viewer/)",
+    )
+    report.add_argument("--port", type=int, default=8000, help="serve: port (0: any free one)")
     report.add_argument("-o", "--out", help="output directory (default: DATA/reports)")
     report.add_argument("--preset", help="preset whose runs to report (default: the largest found)")
     report.add_argument("--recipe", default="paper", help="recipe whose runs to report")
