@@ -1,42 +1,53 @@
-"""A one-line progress bar with ETA on a terminal; silence (bar-wise) in CI logs."""
+"""A training run's iterations as a progress bar with ETA on a terminal; nothing in CI logs.
+
+The bar is rich's: it redraws from its own thread, sizes itself to the terminal and keeps
+the last line when the run ends. The interface is the trainer's (``update(done, text)``,
+``close()``), so the training loop does not depend on rich.
+"""
 
 from __future__ import annotations
 
 import sys
-import time
 from typing import TextIO
+
+from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.progress import Progress as RichProgress
 
 
 class Progress:
+    """Iterations ``start``..``total``; ``enabled`` defaults to whether ``stream`` (stderr)
+    is a terminal, so logs and pipes get no bar."""
+
     def __init__(self, total: int, start: int = 0, stream: TextIO | None = None, enabled=None):
-        self.total, self.start = total, start
-        self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
-        self.began = time.perf_counter()
+        self.console = Console(file=stream or sys.stderr)
+        self.enabled = self.console.is_terminal if enabled is None else bool(enabled)
+        self.bar: RichProgress | None = None
+        if self.enabled:
+            self.bar = RichProgress(
+                TextColumn("iteration"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                TextColumn("<"),
+                TimeRemainingColumn(),
+                TextColumn("{task.fields[text]}"),
+                console=self.console,
+            )
+            self.task = self.bar.add_task("train", total=total, completed=start, text="")
+            self.bar.start()
 
     def update(self, done: int, text: str = "") -> None:
-        if not self.enabled:
-            return
-        elapsed = time.perf_counter() - self.began
-        rate = (done - self.start) / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - done) / rate if rate > 0 else float("inf")
-        width = 30
-        filled = int(width * done / max(self.total, 1))
-        eta_text = _clock(eta) if eta != float("inf") else "--:--"
-        self.stream.write(
-            f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
-            f"{_clock(elapsed)} < {eta_text}  {text}\033[K"
-        )
-        self.stream.flush()
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done, text=text)
 
     def close(self) -> None:
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
-
-
-def _clock(seconds: float) -> str:
-    seconds = int(seconds)
-    hours, rest = divmod(seconds, 3600)
-    minutes_seconds = f"{rest // 60:02d}:{rest % 60:02d}"
-    return f"{hours}:{minutes_seconds}" if hours else minutes_seconds
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None

@@ -106,8 +106,15 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.workers < 0:
         raise ConfigError(f"--workers must be >= 0, got {args.workers}")
-    result = run(_request(args), after_cell=_record)
-    print(json.dumps(result, indent=None if args.json else 2))
+    request = _request(args)
+    result = run(request, after_cell=_record)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        from quadmimic.benchmark.run_summary import print_summary
+        from quadmimic.experiments.queue import default_storage_url, open_storage
+
+        print_summary(result, open_storage(request.storage or default_storage_url()))
     unfinished = result["state"]["cells"] - result["state"]["cells_done"]
     if args.workers and unfinished:
         print(f"bench: {unfinished} cell(s) failed; see the log above", file=sys.stderr)
@@ -220,7 +227,9 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     run.add_argument(
         "--workers", type=int, default=1, help="local worker processes (0: only register the grid)"
     )
-    run.add_argument("--json", action="store_true")
+    run.add_argument(
+        "--json", action="store_true", help="print the result as one JSON object (no table)"
+    )
     run.set_defaults(func=_run)
 
     worker = sub.add_parser("worker", help="work off cells of a grid shared through --storage")

@@ -11,6 +11,8 @@ jobs:
     env:
       QUADMIMIC_HOME: ${{ github.workspace }}/.nightly_home
       PIP_DISABLE_PIP_VERSION_CHECK: "1"
+      # The browser test's screenshot of the HTML report with a replay open.
+      QUADMIMIC_ARTIFACTS: ${{ github.workspace }}/nightly_artifacts
     steps:
       - uses: actions/checkout@v4
       - uses: actions/setup-python@v5
@@ -19,19 +21,21 @@ jobs:
       # torch pinned first (the project caps it); a runner with a CPU-only wheel index can set
       # PIP_EXTRA_INDEX_URL in the repository's variables to skip the CUDA download.
       - name: install
-        run: pip install "torch==2.13.0" -e ".[dev]"
+        run: pip install "torch==2.13.0" -e ".[dev,browser]"
+      # The runner's preinstalled Chrome drives the browser test (never `playwright install`).
       - name: tests, slow ones included
-        run: pytest
+        run: QUADMIMIC_CHROMIUM="$(command -v google-chrome || command -v chromium)" pytest
       # 2 workers: 19 min 17 s on a 2-core machine vs 28 min 53 s with 1, same results to the byte
       - name: every experiment at the nightly preset
         run: bench run all --preset nightly --workers 2
       - name: report
-        run: bench report -o nightly_report
+        run: bench report -o nightly_report --html
       - uses: actions/upload-artifact@v4
         if: always()
         with:
           name: nightly-report
           path: |
             nightly_report/
+            nightly_artifacts/
             ${{ env.QUADMIMIC_HOME }}/runs/*/metrics.csv
             ${{ env.QUADMIMIC_HOME }}/runs/*/eval/

@@ -1,0 +1,173 @@
+"""The HTML report of a smoke run in a real browser (headless Chromium, driven by Playwright):
+figures render, tables sort, and a replay opens Rerun's web viewer in the page, which loads
+its recording. A screenshot is kept (``$QUADMIMIC_ARTIFACTS``, else the test's temp dir).
+
+Runs where the system's ``chromium`` (or ``$QUADMIMIC_CHROMIUM``) and ``playwright`` exist
+(``apt-get install chromium``, ``pip install -e ".[browser]"``); skips otherwise. Never
+``playwright install``: the test drives the system browser.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from quadmimic.experiments.grid import RunRequest, run
+from quadmimic.reports.html import build_html
+from quadmimic.reports.report import build_report
+from quadmimic.reports.rerun_rollout import write_recordings
+from quadmimic.reports.serve import make_server, page_url
+
+# QUADMIMIC_CHROMIUM: another Chromium build (e.g. a CI runner's google-chrome).
+CHROMIUM = (
+    os.environ.get("QUADMIMIC_CHROMIUM")
+    or shutil.which("chromium")
+    or shutil.which("chromium-browser")
+)
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(CHROMIUM is None, reason="no system chromium (apt-get install chromium)"),
+]
+sync_api = pytest.importorskip(
+    "playwright.sync_api", reason="playwright not installed (pip install -e '.[browser]')"
+)
+
+# Software WebGL: without these the GPU process exits on a machine without a GPU and the
+# viewer never starts.
+ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+        "--ignore-gpu-blocklist"]  # fmt: skip
+LOCAL = ("http://127.0.0.1", "data:", "blob:", "file:")
+# Compiling the viewer's 49 MB wasm with software rendering takes tens of seconds on 2 cores.
+START_S, LOAD_S = 240, 300
+
+
+def _artifacts(tmp_path: Path) -> Path:
+    folder = Path(os.environ.get("QUADMIMIC_ARTIFACTS") or tmp_path)
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    home = tmp_path_factory.mktemp("home")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("QUADMIMIC_HOME", str(home))
+        run(RunRequest("friction_sweep", "smoke"), after_cell=write_recordings)
+        yield build_html(build_report(["friction_sweep"], out_dir=home / "reports"))
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with sync_api.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield browser
+        browser.close()
+
+
+def _page(browser, problems: list[str], responses: list | None = None):
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    if responses is not None:  # the iframe's requests too
+        page.on("response", lambda response: responses.append((response.status, response.url)))
+    # No network here: outside hosts (the viewer's web fonts and analytics) fail at once
+    # instead of hanging until a timeout; their failures are not the report's.
+    page.route(
+        "**/*",
+        lambda route: route.continue_() if route.request.url.startswith(LOCAL) else route.abort(),
+    )
+    page.on("pageerror", lambda error: problems.append(f"uncaught: {error}"))
+
+    def console(message):
+        where = message.location.get("url", "") if message.location else ""
+        if (
+            message.type == "error"
+            and where.startswith(LOCAL)
+            and "Failed to load" not in (message.text)
+        ):
+            problems.append(f"console: {message.text[:300]} ({where})")
+
+    page.on("console", console)
+    page.on(
+        "requestfailed",
+        lambda request: (
+            problems.append(f"failed: {request.url}") if request.url.startswith(LOCAL) else None
+        ),
+    )
+    return page
+
+
+def _figures_rendered(page) -> None:
+    sizes = page.evaluate("Array.from(document.images, i => [i.complete, i.naturalWidth])")
+    assert sizes and all(done and width > 100 for done, width in sizes), sizes
+
+
+def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, tmp_path):
+    server = make_server(report.parent, 0)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    problems: list[str] = []
+    responses: list[tuple[int, str]] = []
+    began = time.perf_counter()
+    try:
+        page = _page(browser, problems, responses)
+        page.goto(page_url(server) + "?renderer=webgl")
+        _figures_rendered(page)
+        assert page.locator("h2").count() >= 1
+
+        # Tables sort: the friction column of the star table, descending on a second click.
+        header = page.locator("table.sortable th", has_text="friction").first
+        header.click()
+        header.click()
+        table = header.locator("xpath=ancestor::table")
+        first = table.locator("tbody tr").first.locator("td").nth(1).inner_text()
+        assert header.get_attribute("aria-sort") == "descending" and first == "1.5"
+
+        page.locator("button.replay").first.click()
+        frame_element = page.wait_for_selector("iframe.rerun-viewer", state="attached")
+        frame = frame_element.content_frame()
+        # The viewer's page sets window._handle once the wasm app has started.
+        frame.wait_for_function("window._handle !== undefined", timeout=START_S * 1000)
+        started = time.perf_counter() - began
+        canvas = frame.locator("#the_canvas_id")
+        assert canvas.is_visible() and canvas.bounding_box()["width"] > 400
+        recording = report.parent / page.locator("button.replay").first.get_attribute("data-rrd")
+        # The viewer's state names the opened recording (our app id); it says "Waiting for
+        # data" until the .rrd has been read.
+        state = ""
+        deadline = time.perf_counter() + LOAD_S
+        while time.perf_counter() < deadline:
+            state = bytes(frame.evaluate("Array.from(window._handle.viewer_state())")).decode(
+                "latin-1"
+            )
+            if "recording_id=" in state and "Waiting for data" not in state:
+                break
+            time.sleep(1)
+        assert "app_id=quadmimic&recording_id=" in state, state[:300]
+        assert "Waiting for data" not in state
+        assert (200, f"{page_url(server).rsplit('/', 1)[0]}/replays/{recording.name}") in responses
+        loaded = time.perf_counter() - began
+        time.sleep(3)  # a few frames of playback, so the screenshot shows the robot moving
+        frame_element.evaluate("e => e.scrollIntoView({block: 'center'})")
+        shot = _artifacts(tmp_path) / "report_replay.png"
+        page.screenshot(path=str(shot), timeout=120_000)
+        print(f"viewer started {started:.0f} s, recording loaded {loaded:.0f} s; {shot}")
+        assert shot.stat().st_size > 20_000
+        assert problems == []
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def test_from_disk_the_page_renders_and_says_how_to_replay(report, browser):
+    problems: list[str] = []
+    page = _page(browser, problems)
+    page.goto(report.as_uri())
+    _figures_rendered(page)
+    page.locator("button.replay").first.click()
+    note = page.locator(".viewer-slot .note").first
+    assert "bench report serve" in note.inner_text()
+    assert page.locator("iframe").count() == 0
+    assert problems == []
