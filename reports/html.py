@@ -171,7 +171,7 @@ def render(markdown_path: Path | str, out: Path | str | None = None) -> str:
         elif token.type == "heading_open" and token.tag == "h2":
             title = tokens[i + 1].content
             token.attrSet("id", _slug(title))
-            toc.append((title, _slug(title)))
+            toc.append((title.replace("`", ""), _slug(title)))
         elif token.type == "inline" and token.children:
             token.children = page.inline(token.children)
             extra = page.runs_tables(token.content)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import http.server
+import sys
 from pathlib import Path
 from typing import ClassVar
 
@@ -26,6 +27,16 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         pass
 
 
+class _Server(http.server.ThreadingHTTPServer):
+    daemon_threads = True
+
+    def handle_error(self, request, client_address):
+        # A browser that closes the tab mid-download (the wasm is 49 MB) is no error.
+        if isinstance(sys.exc_info()[1], ConnectionError):
+            return
+        super().handle_error(request, client_address)
+
+
 def make_server(folder: Path | str, port: int = 0) -> http.server.ThreadingHTTPServer:
     """A server of ``folder`` on 127.0.0.1:``port`` (0: a free port), not yet serving.
 
@@ -37,7 +48,7 @@ def make_server(folder: Path | str, port: int = 0) -> http.server.ThreadingHTTPS
             f"{folder} holds no {REPORT_PAGE}; write one with `bench report --html`"
         )
     handler = functools.partial(_Handler, directory=str(folder))
-    return http.server.ThreadingHTTPServer(("127.0.0.1", port), handler)
+    return _Server(("127.0.0.1", port), handler)
 
 
 def page_url(server: http.server.ThreadingHTTPServer) -> str:

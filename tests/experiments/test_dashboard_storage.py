@@ -1,6 +1,7 @@
 """optuna-dashboard can browse the registry: read through optuna's public storage API the
-way the dashboard reads it (``RDBStorage`` on the data directory's SQLite file, every study,
-each trial's state, values, params and user attributes, all JSON-serialisable)."""
+way the dashboard (0.21) reads it: ``RDBStorage`` on the data directory's SQLite file, its
+``get_all_studies``, ``get_all_trials`` and ``get_best_trial`` by study id, and each trial's state,
+values, params and user attributes, which it sends to the browser as JSON."""
 
 from __future__ import annotations
 
@@ -17,12 +18,14 @@ def test_the_registry_reads_as_optuna_dashboard_reads_it(tmp_path, monkeypatch):
     run(RunRequest("friction_sweep", "smoke"))
     # The dashboard's command line: optuna-dashboard sqlite:///$QUADMIMIC_HOME/registry.db
     storage = optuna.storages.RDBStorage(f"sqlite:///{tmp_path / 'registry.db'}")
-    studies = optuna.get_all_studies(storage)
     name = "quadmimic/friction_sweep/smoke/seeds1/mujoco"
-    grid = next(s for s in studies if s.study_name == name)
-    assert grid.direction == optuna.study.StudyDirection.MAXIMIZE
-    trials = grid.get_trials()
+    grid = next(s for s in storage.get_all_studies() if s.study_name == name)
+    assert grid.directions == [optuna.study.StudyDirection.MAXIMIZE]
+    study_id = storage.get_study_id_from_name(name)
+    trials = storage.get_all_trials(study_id)
     assert len(trials) == 2 and all(t.state == TrialState.COMPLETE for t in trials)
+    best = storage.get_best_trial(study_id)
+    assert best.values[0] == max(t.values[0] for t in trials)
     for trial in trials:
         assert trial.values and 0.0 <= trial.values[0] <= 1.0  # the survived share
         assert trial.user_attrs[KEY_ATTR] and trial.user_attrs["host"]

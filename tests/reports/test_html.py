@@ -11,21 +11,10 @@ from pathlib import Path
 import pytest
 
 from quadmimic.benchmark.cli import main
-from quadmimic.experiments.grid import RunRequest, run
 from quadmimic.reports.html import REPLAYS, VIEWER, build_html
 from quadmimic.reports.report import build_report
-from quadmimic.reports.rerun_rollout import write_recordings
 from quadmimic.reports.serve import make_server, page_url
 from quadmimic.reports.viewer_assets import FILES, STAMP, folder_size, rerun_version
-
-
-@pytest.fixture(scope="module")
-def smoke_home(tmp_path_factory):
-    home = tmp_path_factory.mktemp("home")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("QUADMIMIC_HOME", str(home))
-        run(RunRequest("friction_sweep", "smoke"), after_cell=write_recordings)
-        yield home
 
 
 @pytest.fixture
@@ -69,9 +58,12 @@ def test_a_report_outside_the_data_directory_still_gets_its_replays(home, tmp_pa
     assert len(replays) == 6 and all((markdown.parent / r).is_file() for r in replays)
 
 
-def test_viewer_is_copied_from_the_installed_sdk_and_served_with_the_wasm_type(home, tmp_path):
-    markdown = build_report(["friction_sweep"], out_dir=tmp_path / "report")
-    build_html(markdown)
+def test_viewer_is_copied_from_the_installed_sdk_and_served_with_the_wasm_type(
+    home, tmp_path, capsys
+):
+    assert main(["report", "friction_sweep", "-o", str(tmp_path / "report"), "--html"]) == 0
+    assert f"html: {tmp_path / 'report' / 'report.html'}" in capsys.readouterr().out
+    markdown = tmp_path / "report" / "report.md"
     viewer = markdown.parent / VIEWER
     assert (viewer / STAMP).read_text().strip() == rerun_version()
     assert (viewer / "re_viewer_bg.wasm").read_bytes()[:4] == b"\0asm"
@@ -83,7 +75,8 @@ def test_viewer_is_copied_from_the_installed_sdk_and_served_with_the_wasm_type(h
         with urllib.request.urlopen(page_url(server)) as response:
             assert b'class="replay"' in response.read()
         base = page_url(server).rsplit("/", 1)[0]
-        with urllib.request.urlopen(f"{base}/{VIEWER}/re_viewer_bg.wasm") as response:
+        wasm = urllib.request.Request(f"{base}/{VIEWER}/re_viewer_bg.wasm", method="HEAD")
+        with urllib.request.urlopen(wasm) as response:
             assert response.headers["Content-Type"] == "application/wasm"
         assert set(FILES) <= {p.name for p in viewer.iterdir()}
     finally:

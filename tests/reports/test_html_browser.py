@@ -17,10 +17,8 @@ from pathlib import Path
 
 import pytest
 
-from quadmimic.experiments.grid import RunRequest, run
 from quadmimic.reports.html import build_html
 from quadmimic.reports.report import build_report
-from quadmimic.reports.rerun_rollout import write_recordings
 from quadmimic.reports.serve import make_server, page_url
 
 # QUADMIMIC_CHROMIUM: another Chromium build (e.g. a CI runner's google-chrome).
@@ -53,12 +51,11 @@ def _artifacts(tmp_path: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def report(tmp_path_factory):
-    home = tmp_path_factory.mktemp("home")
+def report(smoke_home, tmp_path_factory):
     with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("QUADMIMIC_HOME", str(home))
-        run(RunRequest("friction_sweep", "smoke"), after_cell=write_recordings)
-        yield build_html(build_report(["friction_sweep"], out_dir=home / "reports"))
+        patch.setenv("QUADMIMIC_HOME", str(smoke_home))
+        out = tmp_path_factory.mktemp("browser_report")
+        yield build_html(build_report(["friction_sweep"], out_dir=out))
 
 
 @pytest.fixture(scope="module")
