@@ -1,4 +1,5 @@
-"""A training run's iterations as a progress bar with ETA on a terminal; nothing in CI logs.
+"""A progress bar with ETA on a terminal (a run's iterations, a dataset's clips); nothing in
+CI logs.
 
 The bar is rich's: it redraws from its own thread, sizes itself to the terminal and keeps
 the last line when the run ends. The interface is the trainer's (``update(done, text)``,
@@ -22,16 +23,24 @@ from rich.progress import Progress as RichProgress
 
 
 class Progress:
-    """Iterations ``start``..``total``; ``enabled`` defaults to whether ``stream`` (stderr)
-    is a terminal, so logs and pipes get no bar."""
+    """Steps ``start``..``total`` (a run's iterations by default, or what ``label`` names);
+    ``enabled`` defaults to whether ``stream`` (stderr) is a terminal, so logs and pipes get
+    no bar."""
 
-    def __init__(self, total: int, start: int = 0, stream: TextIO | None = None, enabled=None):
+    def __init__(
+        self,
+        total: int,
+        start: int = 0,
+        stream: TextIO | None = None,
+        enabled=None,
+        label: str = "iteration",
+    ):
         self.console = Console(file=stream or sys.stderr)
         self.enabled = self.console.is_terminal if enabled is None else bool(enabled)
         self.bar: RichProgress | None = None
         if self.enabled:
             self.bar = RichProgress(
-                TextColumn("iteration"),
+                TextColumn(label),
                 BarColumn(),
                 MofNCompleteColumn(),
                 TimeElapsedColumn(),

@@ -22,22 +22,19 @@ USER_ERRORS: tuple[type[BaseException], ...] = (DatasetError, *motions_import_cl
 
 
 def _build(args: argparse.Namespace) -> int:
+    from quadmimic.agents.progress import Progress
     from quadmimic.assets.motions import datasets
 
     spec = datasets.get_spec(args.name)
     before = datasets.dataset_status(spec.name, verify=True)
     start = time.perf_counter()
-    last = [0.0]
-
-    def progress(done: int, total: int) -> None:
-        now = time.perf_counter()
-        if sys.stderr.isatty() and (now - last[0] > 0.5 or done == total):
-            last[0] = now
-            print(f"\r{spec.name}: {done}/{total} clips", end="", file=sys.stderr, flush=True)
-
-    root = datasets.build_dataset(spec.name, force=args.force, progress=progress)
-    if sys.stderr.isatty():
-        print(file=sys.stderr)
+    bar = Progress(spec.num_clips, label=f"{spec.name} clips")
+    try:
+        root = datasets.build_dataset(
+            spec.name, force=args.force, progress=lambda done, total: bar.update(done)
+        )
+    finally:
+        bar.close()
     seconds = time.perf_counter() - start
     done = "up to date" if before == "built" and not args.force else "built"
     print(f"{spec.name}: {done}, {spec.num_clips} clips in {root} ({seconds:.1f} s)")

@@ -23,3 +23,11 @@ def test_no_bar_on_a_stream_that_is_not_a_terminal():
     bar.update(5, "reward 1")
     bar.close()
     assert stream.getvalue() == ""
+
+
+def test_the_label_names_what_is_counted():
+    stream = io.StringIO()
+    bar = Progress(5, stream=stream, enabled=True, label="smoke clips")
+    bar.update(5)
+    bar.close()
+    assert "smoke clips" in stream.getvalue() and "5/5" in stream.getvalue()
