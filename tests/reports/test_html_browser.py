@@ -79,15 +79,28 @@ def _page(browser, problems: list[str], responses: list | None = None):
     page.on("pageerror", lambda error: problems.append(f"uncaught: {error}"))
 
     def console(message):
+        # "Failed to load resource" names no URL; the response and requestfailed handlers
+        # below judge those by their URL (outside hosts fail by design here).
         where = message.location.get("url", "") if message.location else ""
         if (
             message.type == "error"
             and where.startswith(LOCAL)
-            and "Failed to load" not in (message.text)
+            and "Failed to load" not in message.text
         ):
             problems.append(f"console: {message.text[:300]} ({where})")
 
     page.on("console", console)
+    page.on(
+        "response",
+        # The browser asks every page for /favicon.ico; the report has none.
+        lambda response: (
+            problems.append(f"{response.status}: {response.url}")
+            if response.url.startswith(LOCAL)
+            and response.status >= 400
+            and not response.url.endswith("/favicon.ico")
+            else None
+        ),
+    )
     page.on(
         "requestfailed",
         lambda request: (
