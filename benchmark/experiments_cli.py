@@ -45,7 +45,8 @@ def _request(args: argparse.Namespace):
     from quadmimic.benchmark.cli import request_from
     from quadmimic.experiments.grid import RunRequest
 
-    recipe_overrides(args.recipe)  # an unknown recipe is refused before anything registers
+    if args.recipe is not None:  # an unknown recipe is refused before anything registers
+        recipe_overrides(args.recipe)
     _check_grid_options(args)
     return request_from(
         RunRequest, args, workers=getattr(args, "workers", 1), frictions=_frictions(args.frictions)
@@ -129,7 +130,8 @@ def _report(args: argparse.Namespace) -> int:
     from quadmimic.agents.recipes import recipe_overrides
     from quadmimic.reports.report import build_report
 
-    recipe_overrides(args.recipe)
+    if args.recipe is not None:
+        recipe_overrides(args.recipe)
     experiments = list(args.experiments)
     if "sweep" in experiments:  # the latest sweep's report
         from quadmimic.reports.sweep_report import build_sweep_report
@@ -166,13 +168,17 @@ def _warn_missing_runs() -> None:
 
 def _grid_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("experiment", help="experiment name (bench list) or all")
-    parser.add_argument("--preset", default="smoke", help="smoke | nightly | paper")
+    parser.add_argument(
+        "--preset", default="smoke", help="smoke | nightly | findings | findings-smoke | paper"
+    )
     parser.add_argument("--seeds", type=int, help="seeds per variant (default: the preset's)")
     parser.add_argument("--backend", default="mujoco", help="physics backend for training")
     parser.add_argument("--storage", help="optuna storage URL (default: SQLite in the data dir)")
     parser.add_argument("--frictions", help="friction_sweep grid, e.g. 0.2,0.3,0.5,0.8,1.5")
     parser.add_argument(
-        "--recipe", default="paper", help="training recipe of every cell: paper | tracking"
+        "--recipe",
+        help="training recipe of every cell: paper | tracking (default: the preset's; paper, "
+        "findings: tracking)",
     )
     parser.add_argument(
         "--heartbeat",
@@ -206,5 +212,7 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     )
     report.add_argument("-o", "--out", help="output directory (default: DATA/reports)")
     report.add_argument("--preset", help="preset whose runs to report (default: the largest found)")
-    report.add_argument("--recipe", default="paper", help="recipe whose runs to report")
+    report.add_argument(
+        "--recipe", help="recipe whose runs to report (default: --preset's, else paper)"
+    )
     report.set_defaults(func=_report)

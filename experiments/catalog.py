@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from quadmimic.envs.config import ConfigError
 from quadmimic.experiments.spec import (
+    Budget,
     Evaluation,
     Experiment,
     Preset,
@@ -11,6 +12,35 @@ from quadmimic.experiments.spec import (
     Variant,
     by_name,
 )
+from quadmimic.experiments.verdict import Finding
+
+SMOKE_OVERRIDES = {
+    "num_envs": 8,
+    "ppo.n_steps": 16,
+    "ppo.batch_size": 64,
+    "ppo.n_epochs": 2,
+    "eval.interval": 2,
+    "checkpoint_every": 1,
+}
+
+# The findings preset's budget table: iterations and training clips per experiment, chosen
+# so that every finding gets 3 seeds per variant within 2.5 h on 2 cores with --workers 2
+# (the estimate and its arithmetic: README, "The findings preset"). The four experiments on
+# the `findings` set share their cells: ours serves action_prior, friction_sweep, ams and
+# diverse. Each worker gets one core: the throughput the estimate rests on was measured so.
+FINDINGS_BUDGETS = {
+    # 20 jump clips to learn jumping from; checkpoints every 10 % for the early one (Fig. 7's
+    # 22k of 240k iterations); evaluated on a held-out clip of five jumps (multi_jump).
+    "obs_window": Budget(400, {"train": "findings:jump"}, {"checkpoint_every": 40}),
+    # PyBullet trains 3.5x slower than MuJoCo: the 2x2 matrix gets the 19-clip set.
+    "sim2sim": Budget(150, {"train": "nightly"}),
+}
+FINDINGS_CLIPS = {
+    "train": "findings",
+    "validation": "validation:random_mixed",
+    "star": "validation:star",
+    "multi_jump": "nightly:jump_000",  # five jumps in 10 s, not in any findings training set
+}
 
 PRESETS: dict[str, Preset] = by_name(
     Preset(
@@ -23,14 +53,26 @@ PRESETS: dict[str, Preset] = by_name(
             "multi_jump": "smoke:jump",
         },
         iterations=4,
-        overrides={
-            "num_envs": 8,
-            "ppo.n_steps": 16,
-            "ppo.batch_size": 64,
-            "ppo.n_epochs": 2,
-            "eval.interval": 2,
-            "checkpoint_every": 1,
+        overrides=SMOKE_OVERRIDES,
+    ),
+    Preset(
+        "findings-smoke",
+        "the findings preset's grid and verdicts at smoke budgets: seconds per cell (tests)",
+        clips={
+            **FINDINGS_CLIPS,
+            "train": "smoke",
+            "validation": "smoke",
+            "star": "smoke:random_mixed",
+            "multi_jump": "smoke:jump",
         },
+        iterations=4,
+        seeds=3,
+        overrides=SMOKE_OVERRIDES,
+        budgets={
+            "obs_window": Budget(4, {"train": "smoke:jump"}),
+            "sim2sim": Budget(2, {"train": "smoke:trot"}),
+        },
+        recipe="tracking",
     ),
     Preset(
         "nightly",
@@ -43,6 +85,17 @@ PRESETS: dict[str, Preset] = by_name(
         },
         iterations=300,
         overrides={"eval.interval": 60, "checkpoint_every": 30},
+    ),
+    Preset(
+        "findings",
+        "every finding decided: 3 seeds per variant, a verdict each, 2.5 h on 2 cores with "
+        "--workers 2",
+        clips=FINDINGS_CLIPS,
+        iterations=400,
+        seeds=3,
+        overrides={"task.sim.num_threads": 1, "checkpoint_every": 100},
+        budgets=FINDINGS_BUDGETS,
+        recipe="tracking",
     ),
     Preset(
         "paper",
@@ -85,6 +138,25 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
             Evaluation("multi_jump", clips="multi_jump", checkpoints=(0.1, 1.0), record=1),
         ),
         report=ReportSpec(summary="jump_tracking"),
+        findings=(
+            Finding(
+                "early",
+                "the window tracks the jumps' CoM height better early in training",
+                "jump_height_error",
+                "ours",
+                "current_frame",
+                direction="less",
+                checkpoint=0.1,
+            ),
+            Finding(
+                "final",
+                "the window tracks all jumps at the end; the current frame misses one",
+                "jump_height_error",
+                "ours",
+                "current_frame",
+                direction="less",
+            ),
+        ),
     ),
     Experiment(
         "action_prior",
@@ -96,6 +168,15 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
             ACTION_PRIOR,
         ),
         evaluations=(TRAIN_SET,),
+        findings=(
+            Finding(
+                "training_clips",
+                "offsets from the nominal pose are more robust (here: at the training μ 0.8)",
+                "train_tracked",
+                "ours",
+                "action_prior",
+            ),
+        ),
     ),
     Experiment(
         "friction_sweep",
@@ -109,6 +190,25 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
         ),
         evaluations=(Evaluation("star", clips="star", frictions=(0.3, 0.8, 1.5), record=1),),
         report=ReportSpec(summary="star_frictions", training_curves=False, type_table=False),
+        findings=(
+            Finding(
+                "completion",
+                "at unseen μ 0.3 and 1.5 ours completes the star; the action prior ends early",
+                "star_completion",
+                "ours",
+                "action_prior",
+                frictions=(0.3, 1.5),
+            ),
+            Finding(
+                "com_error",
+                "at unseen μ 0.3 and 1.5 the action prior has larger tracking errors",
+                "star_com_error",
+                "ours",
+                "action_prior",
+                direction="less",
+                frictions=(0.3, 1.5),
+            ),
+        ),
     ),
     Experiment(
         "ams",
@@ -122,6 +222,32 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
         ),
         evaluations=(TRAIN_SET,),
         report=ReportSpec(summary="sampling"),
+        findings=(
+            Finding(
+                "failed_at_end",
+                "AMS fails on far fewer training clips than uniform sampling",
+                "failed_clips",
+                "ours",
+                "uniform",
+                direction="less",
+            ),
+            Finding(
+                "failed_over_training",
+                "AMS fails on fewer clips throughout training (Fig. 10, bottom)",
+                "failed_clips_mean",
+                "ours",
+                "uniform",
+                direction="less",
+            ),
+            Finding(
+                "reward",
+                "AMS has a slightly lower average episodic reward (Fig. 10, top)",
+                "episode_reward",
+                "ours",
+                "uniform",
+                direction="less",
+            ),
+        ),
     ),
     Experiment(
         "diverse",
@@ -136,6 +262,22 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
             Evaluation("star", clips="star", record=1),
         ),
         report=ReportSpec(summary="generalisation", training_curves=False),
+        findings=(
+            Finding(
+                "training_set",
+                "one policy tracks all training clips (read: at least 95 % survived)",
+                "train_survived",
+                "ours",
+                threshold=0.95,
+            ),
+            Finding(
+                "validation",
+                "≈ 90 % of the long validation clips (read: at least 85 % survived)",
+                "validation_survived",
+                "ours",
+                threshold=0.85,
+            ),
+        ),
     ),
     Experiment(
         "sim2sim",
@@ -146,6 +288,16 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
         evaluations=(Evaluation("train", clips="train", backends=("all",)),),
         train_backends=("mujoco", "pybullet"),
         report=ReportSpec(summary="cross_backend", training_curves=False, type_table=False),
+        findings=(
+            Finding(
+                "transfer",
+                "not in the paper; here: a policy keeps its survived share on the other engine "
+                "(loses under 10 points)",
+                "transfer_gap",
+                "ours",
+                threshold=-0.10,
+            ),
+        ),
     ),
 )
 

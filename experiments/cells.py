@@ -76,10 +76,11 @@ def variant_config(
     recipe: str = "paper",
 ) -> TrainConfig:
     variant = next(v for v in experiment.variants if v.name == variant_name)
-    data = {"clips": preset_.clip_set("train"), "iterations": preset_.iterations}
+    budget = preset_.budget(experiment.name)
+    data = {"clips": preset_.clip_set("train", experiment.name), "iterations": budget.iterations}
     if recipe != "paper":  # the paper's configs (and hashes) stay as they were
         data["recipe"] = recipe
-    overrides = {**dict(preset_.overrides), **dict(variant.overrides)}
+    overrides = {**dict(preset_.overrides), **dict(budget.overrides), **dict(variant.overrides)}
     overrides.update({"seed": seed, "backend": backend})
     return train_config(data, overrides)
 
@@ -90,12 +91,13 @@ def expand(
     seeds: int | None = None,
     backend: str = "mujoco",
     frictions: tuple[float, ...] | None = None,
-    recipe: str = "paper",
+    recipe: str | None = None,
 ) -> list[Cell]:
-    """The cells of experiment ``name`` (or ``all``) under a preset and a training recipe,
-    merged by config."""
+    """The cells of experiment ``name`` (or ``all``) under a preset and a training recipe
+    (None: the preset's), merged by config."""
     p = preset(preset_name)
     seeds = seeds or p.seeds
+    recipe = recipe or p.recipe
     installed = [b for b, ok in available_backends().items() if ok]
     merged: dict[str, dict[str, Any]] = {}
     for exp_name in experiment_names(name):
@@ -125,7 +127,7 @@ def expand(
                                 for fraction in evaluation.checkpoints:
                                     job = EvalJob(
                                         evaluation.name,
-                                        p.clip_set(evaluation.clips),
+                                        p.clip_set(evaluation.clips, exp_name),
                                         friction,
                                         backend_name,
                                         fraction,

@@ -71,14 +71,20 @@ class RunRequest:
     """Replaces the friction grid of evaluations that set explicit frictions."""
     heartbeat_s: int = DEFAULT_HEARTBEAT_S
     """Seconds between a worker's heartbeats; every worker of a grid must use the same."""
-    recipe: str = "paper"
-    """The training recipe every cell starts from (:mod:`quadmimic.agents.recipes`); a
-    variant's own keys (an ablation's switch) win over it."""
+    recipe: str | None = None
+    """The training recipe every cell starts from (:mod:`quadmimic.agents.recipes`; None:
+    the preset's, ``paper`` unless the preset names another); a variant's own keys (an
+    ablation's switch) win over it."""
+
+    def __post_init__(self) -> None:
+        if self.recipe is None:
+            object.__setattr__(self, "recipe", preset(self.preset).recipe)
 
     def worker_args(self) -> list[str]:
         args = [self.experiment, "--preset", self.preset, "--backend", self.backend]
-        if self.recipe != "paper":
-            args += ["--recipe", self.recipe]
+        # Always explicit: a worker left to the default would take its preset's recipe, which
+        # is not this request's where `--recipe paper` overrode a preset's own.
+        args += ["--recipe", str(self.recipe)]
         if self.seeds:
             args += ["--seeds", str(self.seeds)]
         if self.storage:

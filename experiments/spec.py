@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from quadmimic.envs.config import require
+from quadmimic.experiments.verdict import Finding
 
 CLIP_ROLES = ("train", "validation", "star", "multi_jump")
 
@@ -74,6 +75,28 @@ class Evaluation:
 
 
 @dataclass(frozen=True)
+class Budget:
+    """One experiment's own budget inside a preset: iterations, clip sets, config keys."""
+
+    iterations: int
+    """Training iterations of the experiment's cells."""
+    clips: tuple[tuple[str, str], ...] = ()
+    """Role -> clip set for the roles that differ from the preset's (a mapping is accepted)."""
+    overrides: tuple[tuple[str, Any], ...] = ()
+    """Dotted config keys on top of the preset's (e.g. a denser checkpoint interval)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "clips", _frozen_items(self.clips))
+        object.__setattr__(self, "overrides", _frozen_items(self.overrides))
+        unknown = [r for r, _ in self.clips if r not in CLIP_ROLES]
+        require(not unknown, f"budget: unknown clip roles {unknown}")
+        require(
+            isinstance(self.iterations, int) and self.iterations >= 1,
+            f"budget: iterations must be an int >= 1, got {self.iterations!r}",
+        )
+
+
+@dataclass(frozen=True)
 class Preset:
     """Budget and clip sets of a scale of run (smoke, nightly, paper)."""
 
@@ -89,17 +112,34 @@ class Preset:
     """Seeds per variant, unless ``--seeds`` says otherwise."""
     overrides: tuple[tuple[str, Any], ...] = ()
     """Dotted overrides of every cell's config (envs, batch, evaluation interval)."""
+    budgets: tuple[tuple[str, Budget], ...] = ()
+    """Experiment name -> its own :class:`Budget` (a mapping is accepted); experiments not
+    named train ``iterations`` on the preset's clip sets."""
+    recipe: str = "paper"
+    """The training recipe ``bench run`` and ``bench report`` use unless ``--recipe`` says
+    otherwise."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "clips", _frozen_items(self.clips))
         object.__setattr__(self, "overrides", _frozen_items(self.overrides))
+        object.__setattr__(self, "budgets", _frozen_items(self.budgets))
         roles = dict(self.clips)
         missing = [r for r in CLIP_ROLES if r not in roles]
         require(not missing, f"preset {self.name}: no clip set for roles {missing}")
         require(self.iterations >= 1 and self.seeds >= 1, f"preset {self.name}: bad budget")
+        require(
+            all(isinstance(b, Budget) for _, b in self.budgets),
+            f"preset {self.name}: budgets must be Budget values",
+        )
 
-    def clip_set(self, role: str) -> str:
-        return dict(self.clips)[role]
+    def budget(self, experiment: str) -> Budget:
+        """The budget of ``experiment``: its own, or the preset's iterations and clips."""
+        return dict(self.budgets).get(experiment) or Budget(self.iterations)
+
+    def clip_set(self, role: str, experiment: str | None = None) -> str:
+        """The clip set playing ``role`` (for ``experiment``, if its budget names one)."""
+        own = dict(self.budget(experiment).clips) if experiment else {}
+        return own.get(role) or dict(self.clips)[role]
 
 
 # The kinds of "here:" summary ``bench report`` writes (quadmimic.reports.report.SUMMARIES):
@@ -154,8 +194,17 @@ class Experiment:
     """Engines to train each variant on; ``"default"``: the ``--backend`` of ``bench run``."""
     report: ReportSpec = field(default_factory=ReportSpec)
     """How the report presents it."""
+    findings: tuple[Finding, ...] = ()
+    """The claims it decides, each with its metric, side and rule (the verdict table)."""
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]
         require(len(names) == len(set(names)), f"experiment {self.name}: duplicate variants")
         require(bool(self.variants), f"experiment {self.name}: no variants")
+        for finding in self.findings:
+            compared = [finding.variant] + ([finding.baseline] if finding.baseline else [])
+            unknown = [v for v in compared if v not in names]
+            require(
+                not unknown,
+                f"experiment {self.name}, finding {finding.name}: unknown variants {unknown}",
+            )

@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from quadmimic.agents.evaluate import summarize_by_type
-from quadmimic.agents.run_dir import FINAL_TAG, RunError
+from quadmimic.agents.run_dir import RunError
 from quadmimic.assets.storage import data_home, write_atomic
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS, experiment_names
@@ -29,6 +29,7 @@ from quadmimic.reports.results import (
     presets_with_results,
 )
 from quadmimic.reports.tables import format_ci, frame_table, markdown_table
+from quadmimic.reports.verdicts import final_train, verdict_table
 
 RECIPE_NOTES = {
     "paper": "the paper's observation, reward, termination and sampling",
@@ -76,9 +77,9 @@ class Section:
             "",
             f"- **paper:** {self.experiment.paper_claim}",
             f"- **here:** {here}",
-            f"- recipe `{self.recipe}`, preset `{self.preset}` ({preset.iterations} iterations, "
-            "training clips "
-            f"`{preset.clip_set('train')}`), {len(seeds)} seed(s) per variant"
+            f"- recipe `{self.recipe}`, preset `{self.preset}` "
+            f"({preset.budget(self.name).iterations} iterations, training clips "
+            f"`{preset.clip_set('train', self.name)}`), {len(seeds)} seed(s) per variant"
             + ("" if len(seeds) > 1 else " (no interval with one seed)")
             + f"; runs: {runs}",
         ]
@@ -87,17 +88,7 @@ class Section:
         return [*out, ""]
 
 
-def _final_train(c: CellResult) -> pd.DataFrame | None:
-    jobs = c.jobs("train")
-    matching = [j for j in jobs if j.backend == c.backend] or jobs
-    for job in matching:
-        df = c.evaluation(job)
-        if df is not None:
-            return df
-    return c.evals.get(FINAL_TAG)
-
-
-def _rate_ci(cells: list[CellResult], column: str, frame=_final_train) -> tuple[float, float]:
+def _rate_ci(cells: list[CellResult], column: str, frame=final_train) -> tuple[float, float]:
     values = []
     for c in cells:
         df = frame(c)
@@ -111,7 +102,7 @@ def _type_table(section: Section) -> list[str]:
     each the mean across seeds, so a variant shared by several experiments is not repeated."""
     columns: dict[str, pd.DataFrame] = {}
     for variant, group in section.variants().items():
-        tables = [summarize_by_type(df) for c in group if (df := _final_train(c)) is not None]
+        tables = [summarize_by_type(df) for c in group if (df := final_train(c)) is not None]
         if tables:
             columns[variant] = pd.concat(tables).groupby(level=0).mean(numeric_only=True)
     if not columns:
@@ -342,7 +333,7 @@ def _generalisation(section: Section, figures_dir: Path) -> str:
                         f"- star-trace recording: {section.link(rollout['recording'])}",
                         "",
                     ]
-        df = _final_train(c)
+        df = final_train(c)
         if df is not None:
             path = figures.success_by_type(
                 summarize_by_type(df),
@@ -399,10 +390,12 @@ def build_report(
     experiments: list[str],
     out_dir: Path | str | None = None,
     preset_name: str | None = None,
-    recipe: str = "paper",
+    recipe: str | None = None,
 ) -> Path:
-    """Write ``report.md`` and ``figures/*.png`` to ``out_dir`` from the runs of ``recipe``;
-    returns the markdown path."""
+    """Write ``report.md`` and ``figures/*.png`` to ``out_dir`` from the runs of ``recipe``
+    (None: the preset's own recipe if a preset is named, else ``paper``); returns the
+    markdown path."""
+    recipe = recipe or (PRESETS[preset_name].recipe if preset_name in PRESETS else "paper")
     if experiments in ([], ["all"]):
         names = experiments_with_results(recipe=recipe)
     else:
@@ -415,9 +408,11 @@ def build_report(
     figures_dir = out / "figures"
     body: list[str] = []
     presets_used = []
+    reported = []  # (experiment, its cells) for the verdict table
     for name in names:
         presets = [preset_name] if preset_name else presets_with_results(name, recipe=recipe)
         cells = load_cells(name, presets[0], recipe=recipe) if presets else []
+        reported.append((name, cells))
         if not cells:
             again = "" if recipe == "paper" else f" --recipe {recipe}"
             body += [f"## {name}", "", f"no stored results (run `bench run {name}{again}`)", ""]
@@ -445,6 +440,10 @@ def build_report(
         "and mean CoM / orientation / feet errors under the evaluation thresholds.",
         "",
     ]
+    if experiments in ([], ["all"]):  # every finding gets its row, decided or not
+        found = dict(reported)
+        reported = [(n, found.get(n, [])) for n, e in EXPERIMENTS.items() if e.findings]
+    head += verdict_table(reported)
     if presets_used:
         head += _table_one(max(presets_used, key=list(PRESETS).index))
     path = out / "report.md"

@@ -159,6 +159,12 @@ def _nightly() -> tuple[ClipGroup, ...]:
     return tuple(ClipGroup(key, extra.get(key, 1)) for key, _, _ in TABLE_ONE)
 
 
+def _tenth() -> tuple[ClipGroup, ...]:
+    # Table I at one tenth, every type kept: the paper's imbalance (20 pace and 20 jump
+    # clips beside single sit, lie and gallop clips) is what AMS is claimed to handle.
+    return tuple(ClipGroup(key, max(1, round(count / 10))) for key, _, count in TABLE_ONE)
+
+
 DATASETS: dict[str, DatasetSpec] = {
     spec.name: spec
     for spec in (
@@ -175,6 +181,12 @@ DATASETS: dict[str, DatasetSpec] = {
             description="held out: 47 random-mixed clips of 30 s and a 40 s star trace",
         ),
         DatasetSpec("nightly", _nightly(), seed=2024, description="19 clips of 10 s, every type"),
+        DatasetSpec(
+            "findings",
+            _tenth(),
+            seed=7010,
+            description="Table I at one tenth: 75 clips of 10 s, every type, the same imbalance",
+        ),
         DatasetSpec(
             "smoke",
             tuple(
