@@ -71,6 +71,12 @@ def _list(args: argparse.Namespace) -> int:
     print("\npresets:")
     for p in PRESETS.values():
         print(f"  {p.name:8s} {p.iterations:>6} iterations, {p.seeds} seed(s): {p.description}")
+        if p.recipe != "paper":
+            print(f"  {'':8s} recipe {p.recipe} unless --recipe says otherwise")
+        for name, budget in p.budgets:
+            print(
+                f"  {'':8s} {name}: {budget.iterations} iterations on {p.clip_set('train', name)}"
+            )
     _list_grids(args.storage)
     return 0
 

@@ -27,11 +27,11 @@ SMOKE_OVERRIDES = {
 # so that every finding gets 3 seeds per variant within 2.5 h on 2 cores with --workers 2
 # (the estimate and its arithmetic: README, "The findings preset"). The four experiments on
 # the `findings` set share their cells: ours serves action_prior, friction_sweep, ams and
-# diverse. Each worker gets one core: the throughput the estimate rests on was measured so.
+# diverse.
 FINDINGS_BUDGETS = {
     # 20 jump clips to learn jumping from; checkpoints every 10 % for the early one (Fig. 7's
     # 22k of 240k iterations); evaluated on a held-out clip of five jumps (multi_jump).
-    "obs_window": Budget(400, {"train": "findings:jump"}, {"checkpoint_every": 40}),
+    "obs_window": Budget(350, {"train": "findings:jump"}, {"checkpoint_every": 35}),
     # PyBullet trains 3.5x slower than MuJoCo: the 2x2 matrix gets the 19-clip set.
     "sim2sim": Budget(150, {"train": "nightly"}),
 }
@@ -91,8 +91,10 @@ PRESETS: dict[str, Preset] = by_name(
         "every finding decided: 3 seeds per variant, a verdict each, 2.5 h on 2 cores with "
         "--workers 2",
         clips=FINDINGS_CLIPS,
-        iterations=400,
+        iterations=350,
         seeds=3,
+        # One physics thread per worker: the throughput the estimate rests on was measured so,
+        # and two workers of two threads each would share the 2 cores.
         overrides={"task.sim.num_threads": 1, "checkpoint_every": 100},
         budgets=FINDINGS_BUDGETS,
         recipe="tracking",

@@ -98,27 +98,48 @@ def _reference_com(motions, clip_name: str, times: np.ndarray) -> np.ndarray:
     return motions.query(np.full(len(times), clip_id), times).com
 
 
+def band(rollouts: Sequence[dict], series) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Time, mean across rollouts and 95 % half-width of ``series(rollout)`` per control step.
+
+    Rollouts of one clip share their time grid; each counts while its episode lasts, so
+    after the earlier ends the band is over the seeds still running (no band with one).
+    """
+    values = [np.asarray(series(r), dtype=float) for r in rollouts]
+    longest = max(range(len(rollouts)), key=lambda i: len(values[i]))
+    padded = np.full((len(values), len(values[longest])), np.nan)
+    for row, v in zip(padded, values, strict=True):
+        row[: len(v)] = v
+    stats = [mean_ci(column) for column in padded.T]
+    mean = np.array([m for m, _ in stats])
+    half = np.array([0.0 if np.isnan(h) else h for _, h in stats])
+    return np.asarray(rollouts[longest]["time"]), mean, half
+
+
 def com_height(
-    panels: Sequence[tuple[str, Sequence[tuple[str, dict]]]],
+    panels: Sequence[tuple[str, Sequence[tuple[str, Sequence[dict]]]]],
     motions,
     path: Path,
 ) -> Path:
-    """Paper Fig. 7: CoM height of a jump clip, reference vs policies, one panel per checkpoint.
+    """Paper Fig. 7: CoM height of a jump clip, reference vs policies (mean ± 95 % band over
+    seeds), one panel per checkpoint.
 
-    ``panels``: (title, [(label, rollout), ...]).
+    ``panels``: (title, [(label, [rollout of each seed, ...]), ...]).
     """
     fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.6 * len(panels)), squeeze=False)
     for ax, (title, curves) in zip(axes[:, 0], panels, strict=True):
         reference_drawn = False
-        for i, (label, rollout) in enumerate(curves):
-            t = rollout["time"]
+        for i, (label, rollouts) in enumerate(curves):
+            clip = rollouts[0]["clip"]
             if not reference_drawn:
-                duration = float(motions.duration[motions.names.index(rollout["clip"])])
+                duration = float(motions.duration[motions.names.index(clip)])
                 t_ref = np.arange(0.0, duration, 0.02)
-                ref = _reference_com(motions, rollout["clip"], t_ref)
+                ref = _reference_com(motions, clip, t_ref)
                 ax.plot(t_ref, ref[:, 2], ":", color="tab:blue", label="reference")
                 reference_drawn = True
-            ax.plot(t, _com_of(rollout)[:, 2], color=COLORS[i % len(COLORS)], label=label)
+            t, mean, half = band(rollouts, lambda r: _com_of(r)[:, 2])
+            color = COLORS[i % len(COLORS)]
+            ax.plot(t, mean, color=color, label=f"{label} (n={len(rollouts)})")
+            ax.fill_between(t, mean - half, mean + half, color=color, alpha=0.2)
         ax.set_title(title, fontsize=9)
         ax.set_ylabel("CoM height (m)")
         ax.legend(fontsize=7)
@@ -126,19 +147,26 @@ def com_height(
     return save_figure(fig, path)
 
 
-def friction_tracking(curves: Sequence[tuple[str, float, str, dict]], motions, path: Path) -> Path:
-    """Paper Fig. 9: CoM tracking error over time and the path on the ground, per friction.
+def friction_tracking(
+    curves: Sequence[tuple[str, float, str, Sequence[dict]]], motions, path: Path
+) -> Path:
+    """Paper Fig. 9: CoM tracking error over time (mean ± 95 % band over seeds) and the path
+    on the ground (the first seed's), per friction.
 
-    ``curves``: (variant label, friction, line style, rollout). Circles mark episode ends.
+    ``curves``: (variant label, friction, line style, [rollout of each seed]). Circles mark
+    where episodes end.
     """
     fig, (err_ax, path_ax) = plt.subplots(1, 2, figsize=(11, 4.2))
     reference_drawn = False
-    for label, friction, style, rollout in curves:
+    for label, friction, style, rollouts in curves:
         color = FRICTION_COLORS.get(friction, "tab:gray")
-        t = rollout["time"]
-        error = rollout["error/com"]
-        err_ax.plot(t, error, style, color=color, label=f"{label}, μ={friction:g}")
-        err_ax.plot(t[-1], error[-1], "o", color=color, fillstyle="none")
+        t, error, half = band(rollouts, lambda r: r["error/com"])
+        name = f"{label}, μ={friction:g} (n={len(rollouts)})"
+        err_ax.plot(t, error, style, color=color, label=name)
+        err_ax.fill_between(t, error - half, error + half, color=color, alpha=0.15)
+        for r in rollouts:
+            err_ax.plot(r["time"][-1], r["error/com"][-1], "o", color=color, fillstyle="none")
+        rollout = rollouts[0]
         com = _com_of(rollout)
         if not reference_drawn:
             duration = float(motions.duration[motions.names.index(rollout["clip"])])
@@ -153,7 +181,7 @@ def friction_tracking(curves: Sequence[tuple[str, float, str, dict]], motions, p
     path_ax.set_aspect("equal", adjustable="datalim")
     path_ax.set_xlabel("x (m)")
     path_ax.set_ylabel("y (m)")
-    path_ax.set_title("CoM path; circles: where each episode ended", fontsize=9)
+    path_ax.set_title("CoM path (first seed); circles: where episodes ended", fontsize=9)
     return save_figure(fig, path)
 
 

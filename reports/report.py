@@ -164,20 +164,26 @@ def _jump_tracking(section: Section, figures_dir: Path) -> str:
     for fraction in (0.1, 1.0):
         curves = []
         for variant, group in section.variants().items():
-            c = group[0]
-            job = next((j for j in c.jobs("multi_jump") if j.checkpoint_fraction == fraction), None)
-            rollout = c.rollout(job) if job else None
-            if rollout is None:
+            found = []  # (cell, job, rollout) of every seed with a recording
+            for c in group:
+                job = next(
+                    (j for j in c.jobs("multi_jump") if j.checkpoint_fraction == fraction), None
+                )
+                rollout = c.rollout(job) if job else None
+                if rollout is not None:
+                    found.append((c, job, rollout))
+            if not found:
                 continue
+            c, job, rollout = found[0]
             motions = motions or MotionLibrary.from_clip_set(job.clips)
-            curves.append((section.labels.get(variant, variant), rollout))
-            df = c.evaluation(job)
+            curves.append((section.labels.get(variant, variant), [r for _, _, r in found]))
+            frames = [f.evaluation(j) for f, j, _ in found]
             errors[(fraction, variant)] = (
-                float(df["com_error_mean"].iloc[0]),
-                float(df["end_time_s"].iloc[0]),
+                mean_ci([float(df["com_error_mean"].iloc[0]) for df in frames]),
+                mean_ci([float(df["end_time_s"].iloc[0]) for df in frames]),
             )
             section.lines.append(
-                f"- recording ({variant}, {int(fraction * 100)} % of training): "
+                f"- recording ({variant}, seed {c.seed}, {int(fraction * 100)} % of training): "
                 f"{section.link(rollout['recording'])}"
             )
         if curves:
@@ -192,7 +198,7 @@ def _jump_tracking(section: Section, figures_dir: Path) -> str:
     return (
         "; ".join(
             f"{section.labels.get(v, v).split(':')[0]} at {int(f * 100)} % of training: mean CoM "
-            f"error {e:.3f} m, episode ended at {t:.1f} s"
+            f"error {format_ci(*e, '{:.3f}')} m, episode ended at {format_ci(*t, '{:.1f}')} s"
             for (f, v), (e, t) in sorted(errors.items())
         )
         + " (jump clip)"
@@ -261,9 +267,9 @@ def _star_frictions(section: Section, figures_dir: Path) -> str:
                 motions = motions or MotionLibrary.from_clip_set(rollout_job.clips)
             rollout = c.stored_rollout(tag)
             if rollout is not None:
-                curves.append(
-                    (section.labels.get(variant, variant).split(":")[0], friction, style, rollout)
-                )
+                seeds = [r for g in group[1:] if (r := g.stored_rollout(tag)) is not None]
+                label = section.labels.get(variant, variant).split(":")[0]
+                curves.append((label, friction, style, [rollout, *seeds]))
                 section.lines.append(
                     f"- recording ({variant}, μ={friction:g}): {section.link(rollout['recording'])}"
                 )

@@ -68,3 +68,64 @@ def test_grid_enqueues_the_longest_cell_first_and_keeps_the_rest_in_order(tmp_pa
     assert keys[1:] == [c.key for c in cells if c.config.backend != "pybullet"]
     create_grid(storage, "g", cells)  # registering again adds nothing
     assert len(study.get_trials()) == len(cells)
+
+
+def test_presets_without_budgets_keep_their_cells_and_grid_names():
+    from quadmimic.experiments.grid import RunRequest, grid_name
+
+    # The nightly grid's run directories as they were before per-experiment budgets.
+    assert sorted(c.key for c in expand("all", "nightly")) == [
+        "148e24127adaac1d",
+        "4842963057d24dfe",
+        "4c9ec19588949900",
+        "97bb70e005c74b3f",
+        "a1a9ed604a2f543b",
+        "bbcdf035726306b6",
+    ]
+    for name in ("smoke", "nightly", "paper"):
+        assert PRESETS[name].recipe == "paper" and not PRESETS[name].budgets
+        assert RunRequest("all", name).recipe == "paper"
+    assert grid_name("all", "nightly", 1, "mujoco") == "quadmimic/all/nightly/seeds1/mujoco"
+
+
+def test_findings_preset_budgets_seeds_and_shared_cells():
+    cells = expand("all", "findings")
+    assert len(cells) == 24  # obs_window 2, the findings set 4, sim2sim 2 engines; × 3 seeds
+    assert {c.config.recipe for c in cells} == {"tracking"}
+    assert {c.config.task.sim.num_threads for c in cells} == {1}
+    by_label: dict = {}
+    for c in cells:
+        for label in c.labels:
+            by_label.setdefault(label, set()).add((c.seed, c.config.backend))
+    for (experiment, variant), seeds in by_label.items():
+        engines = len(EXPERIMENTS[experiment].train_backends)
+        assert len(seeds) == 3 * engines, (experiment, variant)
+    jump = [c for c in cells if ("obs_window", "ours") in c.labels]
+    assert {(c.config.clips, c.config.iterations, c.config.checkpoint_every) for c in jump} == {
+        ("findings:jump", 350, 35)
+    }
+    assert {j.clips for c in jump for j in c.evals if j.evaluation == "multi_jump"} == {
+        "nightly:jump_000"
+    }
+    shared = [c for c in cells if ("diverse", "ours") in c.labels]
+    assert len(shared) == 3
+    for c in shared:
+        assert {e for e, _ in c.labels} == {"action_prior", "friction_sweep", "ams", "diverse"}
+        assert (c.config.clips, c.config.iterations) == ("findings", 350)
+    sim = [c for c in cells if ("sim2sim", "ours") in c.labels]
+    assert {(c.config.backend, c.config.clips, c.config.iterations) for c in sim} == {
+        ("mujoco", "nightly", 150),
+        ("pybullet", "nightly", 150),
+    }
+
+
+def test_findings_preset_on_the_paper_recipe_is_its_own_grid():
+    from quadmimic.experiments.grid import RunRequest
+
+    paper = expand("all", "findings", recipe="paper")
+    assert {c.config.recipe for c in paper} == {"paper"}
+    assert not {c.key for c in paper} & {c.key for c in expand("all", "findings")}
+    request = RunRequest("all", "findings", recipe="paper")
+    # A worker is always told the recipe: left to the default it would take the preset's.
+    assert request.worker_args()[-4:-2] == ["--recipe", "paper"]
+    assert RunRequest("all", "findings").recipe == "tracking"
