@@ -103,13 +103,15 @@ class Effect:
     low: float
     high: float
     seeds: tuple[int, ...]
-    """Seeds with a value: (variant,) or (variant, baseline)."""
+    """Runs with a value, (variant,) or (variant, baseline): one per seed, and per engine
+    where a variant trains on several."""
     verdict: str
     reason: str = ""
     """Why there is no interval, or that it has no width (zero variance); else empty."""
 
     @property
     def half_width(self) -> float:
+        """Half the interval's width: the ``±`` of ``mean ± half``."""
         return (self.high - self.low) / 2
 
 
@@ -167,12 +169,12 @@ def interval(
     a = _clean(values)
     if baseline is None:
         if len(a) < 2:
-            return f"fewer than 2 seeds ({len(a)})"
+            return f"fewer than 2 seeds with a value ({len(a)})"
         half = t95(len(a) - 1) * a.std(ddof=1) / math.sqrt(len(a))
         return float(a.mean()), a.mean() - half, a.mean() + half, (len(a),)
     b = _clean(baseline)
     if len(a) < 2 or len(b) < 2:
-        return f"fewer than 2 seeds ({len(a)} vs {len(b)})"
+        return f"fewer than 2 seeds with a value ({len(a)} vs {len(b)})"
     va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     diff = float(a.mean() - b.mean())
     if va + vb == 0:  # every seed of both sides agrees: the interval is the point itself

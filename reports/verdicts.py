@@ -187,6 +187,17 @@ def _effect_text(finding: Finding, effect: Effect) -> str:
     return f"{mean} ± {scale * effect.half_width:.{digits}f}{unit}"
 
 
+def _expected(finding: Finding) -> str:
+    """The paper's side in the units the effect is shown in, e.g. ``ours > 85 %``."""
+    _, _, scale, unit = METRICS[finding.metric]
+    if finding.threshold == 0:
+        return finding.expected()
+    side = ">" if finding.direction == "greater" else "<"
+    unit = " %" if unit == "%" else unit
+    lhs = finding.variant if finding.baseline is None else f"{finding.variant} − {finding.baseline}"
+    return f"{lhs} {side} {scale * finding.threshold:g}{unit}"
+
+
 def _budget_text(cells: Sequence[CellResult]) -> str:
     if not cells:
         return "–"
@@ -221,7 +232,7 @@ def verdict_rows(name: str, cells: Sequence[CellResult]) -> list[list[str]]:
         engines = {c.backend for c in cells}
         if effect.seeds and len(engines) > 1:  # one run per seed and engine
             seeds += f" runs ({len(engines)} engines)"
-        metric = f"{METRICS[finding.metric][1]}; paper: {finding.expected()}"
+        metric = f"{METRICS[finding.metric][1]}; paper: {_expected(finding)}"
         rows.append(
             [
                 f"{name}: {finding.name}",
