@@ -64,7 +64,8 @@ def test_table_and_list(capsys):
 def test_bad_names_and_paths_are_user_errors(tmp_path, capsys):
     assert main(["motions", "build", "nope"]) == 2
     err = capsys.readouterr().err
-    assert "bench: error: unknown dataset 'nope' (known: paper, validation, nightly, smoke)" in err
+    known = "paper, validation, nightly, findings, smoke"
+    assert f"bench: error: unknown dataset 'nope' (known: {known})" in err
     assert main(["motions", "check", str(tmp_path / "missing.npz")]) == 2
     assert "neither a dataset" in capsys.readouterr().err
     (tmp_path / "notes.npz").write_text("not a clip")

@@ -58,6 +58,10 @@ def test_other_specs():
     nightly = DATASETS["nightly"]
     assert set(nightly.counts) == set(GENERATED_TYPES) and nightly.num_clips <= 25
     assert DATASETS["smoke"].num_clips == 5
+    # Table I at one tenth: every type kept, the same imbalance (pace and jump the largest).
+    tenth = DATASETS["findings"].counts
+    assert set(tenth) == set(GENERATED_TYPES) and min(tenth.values()) == 1
+    assert tenth["pace"] == tenth["jump"] == 20 and DATASETS["findings"].num_clips == 75
 
 
 def test_spec_validation():
