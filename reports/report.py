@@ -351,18 +351,23 @@ def _generalisation(section: Section, figures_dir: Path) -> str:
 
 
 def _cross_backend(section: Section, figures_dir: Path) -> str:
-    rows, parts = [], []
+    """The transfer matrix: trained-on × evaluated-on, each entry the mean ± 95 % CI over
+    seeds."""
+    shares: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
     for c in section.cells:
         for job in c.jobs("train"):
             df = c.evaluation(job)
-            if df is None:
-                continue
-            survived = f"{df['survived'].mean():.0%}"
-            tracked = f"{df['tracked'].mean():.0%}"
-            rows.append(
-                [c.backend, job.backend, survived, tracked, f"{df['com_error_mean'].mean():.3f}"]
-            )
-            parts.append(f"{c.backend}→{job.backend} survived {survived}")
+            if df is not None:
+                shares.setdefault((c.backend, job.backend), []).append(
+                    (df["survived"].mean(), df["tracked"].mean(), df["com_error_mean"].mean())
+                )
+    rows, parts = [], []
+    for (trained, evaluated), values in sorted(shares.items()):
+        survived, tracked, error = (mean_ci([v[i] for v in values]) for i in range(3))
+        survived_text = format_ci(100 * survived[0], 100 * survived[1], "{:.0f}") + " %"
+        tracked_text = format_ci(100 * tracked[0], 100 * tracked[1], "{:.0f}") + " %"
+        rows.append([trained, evaluated, survived_text, tracked_text, format_ci(*error, "{:.3f}")])
+        parts.append(f"{trained}→{evaluated} survived {survived_text}")
     header = ["trained on", "evaluated on", "survived", "tracked", "mean CoM error (m)"]
     section.lines += [*markdown_table(header, rows), ""]
     return "; ".join(parts) if parts else "no cross-backend evaluation stored yet"

@@ -64,6 +64,15 @@ def test_every_section_follows_with_its_seeds(findings_smoke):
     assert text.count("2 seed(s) per variant") == len(EXPERIMENTS)
 
 
+def test_sim2sim_is_a_two_by_two_matrix_over_seeds(findings_smoke):
+    _, text = findings_smoke
+    section = text.split("## sim2sim", 1)[1].split("\n## ", 1)[0]
+    rows = [line for line in section.splitlines() if line.startswith(("| mujoco", "| pybullet"))]
+    pairs = {tuple(cell.strip() for cell in row.strip("|").split("|")[:2]) for row in rows}
+    assert len(rows) == 4 and len(pairs) == 4
+    assert all(" ± " in row for row in rows)
+
+
 def test_height_error_counts_an_early_end_as_lying_on_the_ground():
     clip = load_clip_set("smoke:jump")[0]
     motions = MotionLibrary([clip])
