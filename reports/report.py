@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 
 from quadmimic.agents.evaluate import summarize_by_type
-from quadmimic.agents.run_dir import FINAL_TAG, RunError
+from quadmimic.agents.run_dir import RunError
 from quadmimic.assets.storage import data_home, write_atomic
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS, experiment_names
@@ -29,6 +29,7 @@ from quadmimic.reports.results import (
     presets_with_results,
 )
 from quadmimic.reports.tables import format_ci, frame_table, markdown_table
+from quadmimic.reports.verdicts import final_train, verdict_table
 
 RECIPE_NOTES = {
     "paper": "the paper's observation, reward, termination and sampling",
@@ -76,9 +77,9 @@ class Section:
             "",
             f"- **paper:** {self.experiment.paper_claim}",
             f"- **here:** {here}",
-            f"- recipe `{self.recipe}`, preset `{self.preset}` ({preset.iterations} iterations, "
-            "training clips "
-            f"`{preset.clip_set('train')}`), {len(seeds)} seed(s) per variant"
+            f"- recipe `{self.recipe}`, preset `{self.preset}` "
+            f"({preset.budget(self.name).iterations} iterations, training clips "
+            f"`{preset.clip_set('train', self.name)}`), {len(seeds)} seed(s) per variant"
             + ("" if len(seeds) > 1 else " (no interval with one seed)")
             + f"; runs: {runs}",
         ]
@@ -87,17 +88,7 @@ class Section:
         return [*out, ""]
 
 
-def _final_train(c: CellResult) -> pd.DataFrame | None:
-    jobs = c.jobs("train")
-    matching = [j for j in jobs if j.backend == c.backend] or jobs
-    for job in matching:
-        df = c.evaluation(job)
-        if df is not None:
-            return df
-    return c.evals.get(FINAL_TAG)
-
-
-def _rate_ci(cells: list[CellResult], column: str, frame=_final_train) -> tuple[float, float]:
+def _rate_ci(cells: list[CellResult], column: str, frame=final_train) -> tuple[float, float]:
     values = []
     for c in cells:
         df = frame(c)
@@ -111,7 +102,7 @@ def _type_table(section: Section) -> list[str]:
     each the mean across seeds, so a variant shared by several experiments is not repeated."""
     columns: dict[str, pd.DataFrame] = {}
     for variant, group in section.variants().items():
-        tables = [summarize_by_type(df) for c in group if (df := _final_train(c)) is not None]
+        tables = [summarize_by_type(df) for c in group if (df := final_train(c)) is not None]
         if tables:
             columns[variant] = pd.concat(tables).groupby(level=0).mean(numeric_only=True)
     if not columns:
@@ -173,20 +164,26 @@ def _jump_tracking(section: Section, figures_dir: Path) -> str:
     for fraction in (0.1, 1.0):
         curves = []
         for variant, group in section.variants().items():
-            c = group[0]
-            job = next((j for j in c.jobs("multi_jump") if j.checkpoint_fraction == fraction), None)
-            rollout = c.rollout(job) if job else None
-            if rollout is None:
+            found = []  # (cell, job, rollout) of every seed with a recording
+            for c in group:
+                job = next(
+                    (j for j in c.jobs("multi_jump") if j.checkpoint_fraction == fraction), None
+                )
+                rollout = c.rollout(job) if job else None
+                if rollout is not None:
+                    found.append((c, job, rollout))
+            if not found:
                 continue
+            c, job, rollout = found[0]
             motions = motions or MotionLibrary.from_clip_set(job.clips)
-            curves.append((section.labels.get(variant, variant), rollout))
-            df = c.evaluation(job)
+            curves.append((section.labels.get(variant, variant), [r for _, _, r in found]))
+            frames = [f.evaluation(j) for f, j, _ in found]
             errors[(fraction, variant)] = (
-                float(df["com_error_mean"].iloc[0]),
-                float(df["end_time_s"].iloc[0]),
+                mean_ci([float(df["com_error_mean"].iloc[0]) for df in frames]),
+                mean_ci([float(df["end_time_s"].iloc[0]) for df in frames]),
             )
             section.lines.append(
-                f"- recording ({variant}, {int(fraction * 100)} % of training): "
+                f"- recording ({variant}, seed {c.seed}, {int(fraction * 100)} % of training): "
                 f"{section.link(rollout['recording'])}"
             )
         if curves:
@@ -201,7 +198,7 @@ def _jump_tracking(section: Section, figures_dir: Path) -> str:
     return (
         "; ".join(
             f"{section.labels.get(v, v).split(':')[0]} at {int(f * 100)} % of training: mean CoM "
-            f"error {e:.3f} m, episode ended at {t:.1f} s"
+            f"error {format_ci(*e, '{:.3f}')} m, episode ended at {format_ci(*t, '{:.1f}')} s"
             for (f, v), (e, t) in sorted(errors.items())
         )
         + " (jump clip)"
@@ -270,9 +267,9 @@ def _star_frictions(section: Section, figures_dir: Path) -> str:
                 motions = motions or MotionLibrary.from_clip_set(rollout_job.clips)
             rollout = c.stored_rollout(tag)
             if rollout is not None:
-                curves.append(
-                    (section.labels.get(variant, variant).split(":")[0], friction, style, rollout)
-                )
+                seeds = [r for g in group[1:] if (r := g.stored_rollout(tag)) is not None]
+                label = section.labels.get(variant, variant).split(":")[0]
+                curves.append((label, friction, style, [rollout, *seeds]))
                 section.lines.append(
                     f"- recording ({variant}, μ={friction:g}): {section.link(rollout['recording'])}"
                 )
@@ -346,7 +343,7 @@ def _generalisation(section: Section, figures_dir: Path) -> str:
                         f"- star-trace recording: {section.link(rollout['recording'])}",
                         "",
                     ]
-        df = _final_train(c)
+        df = final_train(c)
         if df is not None:
             path = figures.success_by_type(
                 summarize_by_type(df),
@@ -358,18 +355,23 @@ def _generalisation(section: Section, figures_dir: Path) -> str:
 
 
 def _cross_backend(section: Section, figures_dir: Path) -> str:
-    rows, parts = [], []
+    """The transfer matrix: trained-on × evaluated-on, each entry the mean ± 95 % CI over
+    seeds."""
+    shares: dict[tuple[str, str], list[tuple[float, float, float]]] = {}
     for c in section.cells:
         for job in c.jobs("train"):
             df = c.evaluation(job)
-            if df is None:
-                continue
-            survived = f"{df['survived'].mean():.0%}"
-            tracked = f"{df['tracked'].mean():.0%}"
-            rows.append(
-                [c.backend, job.backend, survived, tracked, f"{df['com_error_mean'].mean():.3f}"]
-            )
-            parts.append(f"{c.backend}→{job.backend} survived {survived}")
+            if df is not None:
+                shares.setdefault((c.backend, job.backend), []).append(
+                    (df["survived"].mean(), df["tracked"].mean(), df["com_error_mean"].mean())
+                )
+    rows, parts = [], []
+    for (trained, evaluated), values in sorted(shares.items()):
+        survived, tracked, error = (mean_ci([v[i] for v in values]) for i in range(3))
+        survived_text = format_ci(100 * survived[0], 100 * survived[1], "{:.0f}") + " %"
+        tracked_text = format_ci(100 * tracked[0], 100 * tracked[1], "{:.0f}") + " %"
+        rows.append([trained, evaluated, survived_text, tracked_text, format_ci(*error, "{:.3f}")])
+        parts.append(f"{trained}→{evaluated} survived {survived_text}")
     header = ["trained on", "evaluated on", "survived", "tracked", "mean CoM error (m)"]
     section.lines += [*markdown_table(header, rows), ""]
     return "; ".join(parts) if parts else "no cross-backend evaluation stored yet"
@@ -403,10 +405,12 @@ def build_report(
     experiments: list[str],
     out_dir: Path | str | None = None,
     preset_name: str | None = None,
-    recipe: str = "paper",
+    recipe: str | None = None,
 ) -> Path:
-    """Write ``report.md`` and ``figures/*.png`` to ``out_dir`` from the runs of ``recipe``;
-    returns the markdown path."""
+    """Write ``report.md`` and ``figures/*.png`` to ``out_dir`` from the runs of ``recipe``
+    (None: the preset's own recipe if a preset is named, else ``paper``); returns the
+    markdown path."""
+    recipe = recipe or (PRESETS[preset_name].recipe if preset_name in PRESETS else "paper")
     if experiments in ([], ["all"]):
         names = experiments_with_results(recipe=recipe)
     else:
@@ -419,9 +423,11 @@ def build_report(
     figures_dir = out / "figures"
     body: list[str] = []
     presets_used = []
+    reported = []  # (experiment, its cells) for the verdict table
     for name in names:
         presets = [preset_name] if preset_name else presets_with_results(name, recipe=recipe)
         cells = load_cells(name, presets[0], recipe=recipe) if presets else []
+        reported.append((name, cells))
         if not cells:
             again = "" if recipe == "paper" else f" --recipe {recipe}"
             body += [f"## {name}", "", f"no stored results (run `bench run {name}{again}`)", ""]
@@ -449,6 +455,10 @@ def build_report(
         "and mean CoM / orientation / feet errors under the evaluation thresholds.",
         "",
     ]
+    if experiments in ([], ["all"]):  # every finding gets its row, decided or not
+        found = dict(reported)
+        reported = [(n, found.get(n, [])) for n, e in EXPERIMENTS.items() if e.findings]
+    head += verdict_table(reported)
     if presets_used:
         head += _table_one(max(presets_used, key=list(PRESETS).index))
     path = out / "report.md"
