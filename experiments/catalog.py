@@ -32,8 +32,9 @@ FINDINGS_BUDGETS = {
     # 20 jump clips to learn jumping from; checkpoints every 10 % for the early one (Fig. 7's
     # 22k of 240k iterations); evaluated on a held-out clip of five jumps (multi_jump).
     "obs_window": Budget(350, {"train": "findings:jump"}, {"checkpoint_every": 35}),
-    # PyBullet trains 3.5x slower than MuJoCo: the 2x2 matrix gets the 19-clip set.
-    "sim2sim": Budget(150, {"train": "nightly"}),
+    # PyBullet on one core trains 200 envs at ~560 env steps/s, 7x slower than MuJoCo: the
+    # 2x2 matrix gets the 19-clip set and 100 iterations.
+    "sim2sim": Budget(100, {"train": "nightly"}),
 }
 FINDINGS_CLIPS = {
     "train": "findings",

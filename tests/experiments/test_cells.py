@@ -143,8 +143,8 @@ def test_findings_preset_budgets_seeds_and_shared_cells():
         assert (c.config.clips, c.config.iterations) == ("findings", 350)
     sim = [c for c in cells if ("sim2sim", "ours") in c.labels]
     assert {(c.config.backend, c.config.clips, c.config.iterations) for c in sim} == {
-        ("mujoco", "nightly", 150),
-        ("pybullet", "nightly", 150),
+        ("mujoco", "nightly", 100),
+        ("pybullet", "nightly", 100),
     }
 
 
