@@ -121,9 +121,14 @@ class ClipEvaluator:
         self.config = config = config or EvalConfig()
         self.task = evaluation_task(task, motions, friction)
         self.num_envs = min(len(motions), config.max_envs)
-        self.env = BatchedImitationEnv(self.task, motions, self.num_envs, backend=backend, seed=0)
         self._backend = backend
+        self.env = self._new_env()
         self._used = False
+
+    def _new_env(self) -> BatchedImitationEnv:
+        return BatchedImitationEnv(
+            self.task, self.motions, self.num_envs, backend=self._backend, seed=0
+        )
 
     def run(
         self,
@@ -138,9 +143,7 @@ class ClipEvaluator:
             # evaluation behind, and a result would depend on what ran before it (a resumed
             # run's evaluator has run less): a new world instead.
             self.env.close()
-            self.env = BatchedImitationEnv(
-                self.task, self.motions, self.num_envs, backend=self._backend, seed=0
-            )
+            self.env = self._new_env()
         self._used = True
         rows, rollouts = [], {}
         for start in range(0, len(ids), self.num_envs):

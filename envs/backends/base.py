@@ -59,8 +59,8 @@ class ExactStateBackend(Protocol):
         authenticated world files, uint8)."""
 
     def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
-        """Restore what :meth:`physics_snapshot` returned; False, with nothing changed, when
-        this snapshot cannot be used here (the caller sets the generalized state instead)."""
+        """Restore what :meth:`physics_snapshot` returned; False when this snapshot cannot be
+        used here (the caller then sets every env's generalized state)."""
 
 
 @dataclass(frozen=True)

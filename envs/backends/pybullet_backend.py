@@ -379,9 +379,9 @@ class PybulletBackend:
         return pack(self._pool.snapshot())
 
     def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
-        """Restore :meth:`physics_snapshot`; False, with nothing changed, for a snapshot this
-        data directory did not write for these worlds (the caller then sets the generalized
-        state)."""
+        """Restore :meth:`physics_snapshot`; False for a snapshot this data directory did not
+        write for these worlds (never parsed, nothing changed) or one of other robots (see
+        :meth:`PybulletWorld.restore`); the caller then sets the generalized state."""
         worlds = 1 if self._world is not None else len(self._pool.bounds)
         blobs = unpack(snapshot, worlds)
         if blobs is None:
