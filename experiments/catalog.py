@@ -31,7 +31,7 @@ SMOKE_OVERRIDES = {
 FINDINGS_BUDGETS = {
     # 20 jump clips to learn jumping from; checkpoints every 10 % for the early one (Fig. 7's
     # 22k of 240k iterations); evaluated on a held-out clip of five jumps (multi_jump).
-    "obs_window": Budget(350, {"train": "findings:jump"}, {"checkpoint_every": 35}),
+    "obs_window": Budget(300, {"train": "findings:jump"}, {"checkpoint_every": 30}),
     # PyBullet on one core trains 200 envs at ~560 env steps/s, 7x slower than MuJoCo: the
     # 2x2 matrix gets the 19-clip set and 100 iterations.
     "sim2sim": Budget(100, {"train": "nightly"}),
@@ -92,7 +92,7 @@ PRESETS: dict[str, Preset] = by_name(
         "every finding decided: 3 seeds per variant, a verdict each, 2.5 h on 2 cores with "
         "--workers 2",
         clips=FINDINGS_CLIPS,
-        iterations=350,
+        iterations=300,
         seeds=3,
         # One physics thread per worker: the throughput the estimate rests on was measured so,
         # and two workers of two threads each would share the 2 cores.

@@ -46,9 +46,9 @@ KEY_ATTR = "cell_key"
 HOST_ATTR = "host"
 SUMMARY_ATTR = "summary"
 
-# Training time per env step relative to MuJoCo (README, "What the nightly preset shows"):
-# only the order of the queue depends on it.
-BACKEND_COST = {"mujoco": 1.0, "pybullet": 3.4}
+# Training time per env step relative to MuJoCo, one physics thread per worker (README, "The
+# findings preset"): only the order of the queue depends on it.
+BACKEND_COST = {"mujoco": 1.0, "pybullet": 7.0}
 
 
 @dataclass(frozen=True)

@@ -131,7 +131,7 @@ def test_findings_preset_budgets_seeds_and_shared_cells():
         assert len(seeds) == 3 * engines, (experiment, variant)
     jump = [c for c in cells if ("obs_window", "ours") in c.labels]
     assert {(c.config.clips, c.config.iterations, c.config.checkpoint_every) for c in jump} == {
-        ("findings:jump", 350, 35)
+        ("findings:jump", 300, 30)
     }
     assert {j.clips for c in jump for j in c.evals if j.evaluation == "multi_jump"} == {
         "nightly:jump_000"
@@ -140,7 +140,7 @@ def test_findings_preset_budgets_seeds_and_shared_cells():
     assert len(shared) == 3
     for c in shared:
         assert {e for e, _ in c.labels} == {"action_prior", "friction_sweep", "ams", "diverse"}
-        assert (c.config.clips, c.config.iterations) == ("findings", 350)
+        assert (c.config.clips, c.config.iterations) == ("findings", 300)
     sim = [c for c in cells if ("sim2sim", "ours") in c.labels]
     assert {(c.config.backend, c.config.clips, c.config.iterations) for c in sim} == {
         ("mujoco", "nightly", 100),
