@@ -10,27 +10,15 @@ and so the observation, is the same).
 
 from __future__ import annotations
 
-import io
-import json
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
-from quadmimic.agents.evaluate import ClipEvaluator, summarize_by_type
-from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory, RunError
-from quadmimic.assets.storage import write_atomic
+from quadmimic.agents.eval_store import EvalRunResult, clips_to_record, store_evaluation
+from quadmimic.agents.evaluate import ClipEvaluator
+from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory
 from quadmimic.envs.motion_library import MotionLibrary
 
-
-@dataclass
-class EvalRunResult:
-    tag: str
-    per_clip: pd.DataFrame
-    by_type: pd.DataFrame
-    rollouts: list[Path]  # the stored rollout of every recorded clip (.npz)
+__all__ = ["EvalRunResult", "evaluate_run", "final_evaluation"]
 
 
 def evaluate_run(
@@ -48,9 +36,7 @@ def evaluate_run(
     clips = clips or config.clips
     backend = backend or config.backend
     motions = MotionLibrary.from_clip_set(clips)
-    names = list(motions.names)
-    record_ids = [_clip_index(motions, clips, item) for item in record]
-    record_ids += [i for i in range(min(record_first, len(motions))) if i not in record_ids]
+    record_ids = clips_to_record(motions, clips, record, record_first)
     if tag is None:
         mu = config.task.sim.friction if friction is None else friction
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-iter{ckpt.iteration}"
@@ -60,27 +46,13 @@ def evaluate_run(
         result = evaluator.run(load_policy(ckpt), record=record_ids)
     finally:
         evaluator.close()
-    by_type = summarize_by_type(result.per_clip)
-    write_atomic(run.eval_dir / f"{tag}.csv", result.per_clip.to_csv(index=False))
-    write_atomic(run.eval_dir / f"{tag}_by_type.csv", by_type.to_csv())
     meta = {
-        "tag": tag,
         "checkpoint": ckpt.iteration,
         "clips": clips,
         "backend": backend,
         "friction": config.task.sim.friction if friction is None else friction,
-        **{k: v for k, v in result.summary().items()},
     }
-    write_atomic(run.eval_path(tag), json.dumps(meta, indent=2) + "\n")
-
-    rollouts = []
-    for clip_id in record_ids:
-        path = run.recordings / tag / f"{names[clip_id]}.npz"
-        arrays = result.rollouts[clip_id].arrays()
-        buffer = io.BytesIO()
-        np.savez(buffer, **{k.replace("/", "__"): v for k, v in arrays.items()})
-        rollouts.append(write_atomic(path, buffer.getvalue()))
-    return EvalRunResult(tag, result.per_clip, by_type, rollouts)
+    return store_evaluation(run, tag, result, meta, motions, record_ids)
 
 
 def final_evaluation(run: RunDirectory) -> dict:
@@ -91,15 +63,3 @@ def final_evaluation(run: RunDirectory) -> dict:
         evaluate_run(run, tag=FINAL_TAG)
         final = run.final_eval()
     return final
-
-
-def _clip_index(motions, clips: str, item: str) -> int:
-    """A clip by name, or the first clip of a motion type."""
-    if item in motions.names:
-        return motions.names.index(item)
-    if item in motions.motion_types:
-        return motions.motion_types.index(item)
-    raise RunError(
-        f"clip to record {item!r} is neither a clip name nor a motion type of {clips!r} "
-        f"(have e.g. {list(motions.names[:5])})"
-    )

@@ -40,6 +40,7 @@ COMMAND_MODULES = (
     "quadmimic.benchmark.train_cli",
     "quadmimic.benchmark.experiments_cli",
     "quadmimic.benchmark.sweep_cli",
+    "quadmimic.benchmark.export_cli",
 )
 
 

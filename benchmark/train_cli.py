@@ -85,24 +85,39 @@ def _check_record_clips(config) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from quadmimic.agents.eval_run import evaluate_run
     from quadmimic.agents.run_dir import resolve_run
     from quadmimic.reports.rerun_rollout import write_recordings
 
-    run = resolve_run(args.run)
-    result = evaluate_run(
-        run,
-        checkpoint=args.checkpoint,
-        clips=args.clips,
-        friction=args.friction,
-        backend=args.backend,
-        record=tuple(args.record or ()),
-    )
-    recordings = write_recordings(run, result.rollouts)
+    if (args.run is None) == (args.policy is None):
+        raise RunError("bench eval takes a RUN or --policy FILE.onnx (one of them)")
+    if args.policy is not None:
+        if args.checkpoint is not None:
+            raise RunError("--checkpoint is for a RUN: an exported policy is one checkpoint")
+        # The exported file alone: onnxruntime, no torch or SB3 imported on this path.
+        from quadmimic.agents.onnx_policy import evaluate_exported
+        from quadmimic.agents.run_dir import RunDirectory
+
+        exported, result = evaluate_exported(
+            args.policy, args.clips, args.friction, args.backend, tuple(args.record or ())
+        )
+        where = RunDirectory(exported.directory)
+    else:
+        from quadmimic.agents.eval_run import evaluate_run
+
+        where = resolve_run(args.run)
+        result = evaluate_run(
+            where,
+            checkpoint=args.checkpoint,
+            clips=args.clips,
+            friction=args.friction,
+            backend=args.backend,
+            record=tuple(args.record or ()),
+        )
+    recordings = write_recordings(where, result.rollouts)
     if args.json:
         print(result.by_type.reset_index().to_json(orient="records"))
     else:
-        print(f"evaluation {result.tag} of {run.path}")
+        print(f"evaluation {result.tag} of {where.path}")
         print(result.by_type.to_string(float_format=lambda v: f"{v:.3f}"))
         for path in recordings:
             print(f"recording: {path}")
@@ -171,7 +186,10 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     train.set_defaults(func=_train)
 
     ev = sub.add_parser("eval", help="evaluate a run's policy on every clip of a set")
-    ev.add_argument("run", help="run directory or name under runs/")
+    ev.add_argument("run", nargs="?", help="run directory or name under runs/")
+    ev.add_argument(
+        "--policy", metavar="FILE", help="an exported policy.onnx instead of a run (bench export)"
+    )
     ev.add_argument("--clips", help="clip set (default: the run's training clips)")
     ev.add_argument("--friction", type=float, help="ground friction μ (default: as trained)")
     ev.add_argument("--backend", help="physics backend (default: as trained)")

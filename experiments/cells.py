@@ -14,9 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
-from quadmimic.agents.eval_run import evaluate_run
 from quadmimic.agents.run_dir import RunDirectory
-from quadmimic.agents.trainer import train_to_finish
 from quadmimic.assets.motions.real import RealMotionsMissing
 from quadmimic.envs.backends import available_backends
 from quadmimic.envs.config import to_dict
@@ -164,6 +162,10 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
     Only data is written (the rollouts of recorded clips included); the Rerun recordings of
     those rollouts are made by :mod:`quadmimic.reports.recordings`.
     """
+    # Here, not at the top: reading results back (reports) must not import torch and SB3.
+    from quadmimic.agents.eval_run import evaluate_run
+    from quadmimic.agents.trainer import train_to_finish
+
     run = RunDirectory(runs_root / cell.key)
     done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
     with run.lock():  # two grids (or a grid and a sweep) may share a run

@@ -90,9 +90,11 @@ def test_a_cell_without_the_real_files_skips_only_that_evaluation(tmp_path, monk
             raise RealMotionsMissing("dataset 'real' needs the real motion files")
         done.append(tag)
 
-    monkeypatch.setattr(cells, "train_to_finish", lambda *a, **k: False)
+    from quadmimic.agents import eval_run, trainer
+
+    monkeypatch.setattr(trainer, "train_to_finish", lambda *a, **k: False)
     monkeypatch.setattr(cells, "checkpoint_for", lambda *a: 4)
-    monkeypatch.setattr(cells, "evaluate_run", evaluate)
+    monkeypatch.setattr(eval_run, "evaluate_run", evaluate)
     (cell,) = expand("diverse", "smoke")
     result = cells.run_cell(cell, tmp_path)
     assert result["evaluated"] == done and len(done) == len(cell.evals) - 1

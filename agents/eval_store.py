@@ -1,0 +1,72 @@
+"""Where an evaluation's results go: ``DIR/eval/<tag>.csv`` (per clip), ``<tag>_by_type.csv``,
+``<tag>.json`` (the summary) and ``DIR/recordings/<tag>/<clip>.npz`` (the recorded rollouts),
+for a run directory or an exported policy's folder alike. Nothing here imports torch."""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from quadmimic.agents.evaluate import EvaluationResult, summarize_by_type
+from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.assets.storage import write_atomic
+from quadmimic.envs.motion_library import MotionLibrary
+
+
+@dataclass
+class EvalRunResult:
+    tag: str
+    per_clip: pd.DataFrame
+    by_type: pd.DataFrame
+    rollouts: list[Path]  # the stored rollout of every recorded clip (.npz)
+
+
+def clips_to_record(
+    motions: MotionLibrary, clips: str, record: tuple[str, ...] | list[str], first: int = 0
+) -> list[int]:
+    """Clip ids of the names or motion types in ``record`` (a type: its first clip), then the
+    first ``first`` clips."""
+    ids = [_clip_index(motions, clips, item) for item in record]
+    return ids + [i for i in range(min(first, len(motions))) if i not in ids]
+
+
+def store_evaluation(
+    out: RunDirectory,
+    tag: str,
+    result: EvaluationResult,
+    meta: dict[str, Any],
+    motions: MotionLibrary,
+    record_ids: list[int],
+) -> EvalRunResult:
+    """Write ``result`` under ``out`` as ``tag`` (``meta`` heads the summary JSON)."""
+    by_type = summarize_by_type(result.per_clip)
+    write_atomic(out.eval_dir / f"{tag}.csv", result.per_clip.to_csv(index=False))
+    write_atomic(out.eval_dir / f"{tag}_by_type.csv", by_type.to_csv())
+    summary = {"tag": tag, **meta, **result.summary()}
+    write_atomic(out.eval_path(tag), json.dumps(summary, indent=2) + "\n")
+    rollouts = []
+    for clip_id in record_ids:
+        path = out.recordings / tag / f"{motions.names[clip_id]}.npz"
+        arrays = result.rollouts[clip_id].arrays()
+        buffer = io.BytesIO()
+        np.savez(buffer, **{k.replace("/", "__"): v for k, v in arrays.items()})
+        rollouts.append(write_atomic(path, buffer.getvalue()))
+    return EvalRunResult(tag, result.per_clip, by_type, rollouts)
+
+
+def _clip_index(motions: MotionLibrary, clips: str, item: str) -> int:
+    """A clip by name, or the first clip of a motion type."""
+    if item in motions.names:
+        return motions.names.index(item)
+    if item in motions.motion_types:
+        return motions.motion_types.index(item)
+    raise RunError(
+        f"clip to record {item!r} is neither a clip name nor a motion type of {clips!r} "
+        f"(have e.g. {list(motions.names[:5])})"
+    )

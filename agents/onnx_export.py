@@ -1,0 +1,195 @@
+"""``bench export``: a run's policy as one ONNX file plus the JSON a robot-side program needs.
+
+The graph is built from the checkpoint's weights with ``onnx.helper`` rather than traced by
+``torch.onnx``: the network is a plain MLP, and writing its few nodes keeps the arithmetic
+the same as the torch policy's, step by step (below), with no exporter version in between.
+
+``policy.onnx``: input ``obs`` (batch, D) float32, output ``action`` (batch, 12) float32, the
+deterministic (mean) action, already clipped to the action bounds. The observation
+normalisation is folded in, computed as :func:`quadmimic.agents.ppo.deterministic_policy`
+computes it: ``obs - mean`` in float32, divided by ``sqrt(var + 1e-8)`` and clipped to ±10
+in float64, then cast to float32; so only the matrix products round differently from torch.
+
+``policy.json`` (:mod:`quadmimic.agents.policy_spec`): everything else the robot side does
+with the action (offsets from the nominal pose, the moving average, joint bounds, PD gains,
+effort limits, control rate), the observation layout slice by slice, and the run it came from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadmimic.agents.checkpoint import CheckpointError, load_checkpoint
+from quadmimic.agents.config import config_hash
+from quadmimic.agents.policy_spec import OPSET, POLICY_FILE, SPEC_FILE, policy_spec
+from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.assets.storage import write_atomic
+
+ONNX_ACTIVATIONS = {"leaky_relu": "LeakyRelu", "tanh": "Tanh", "relu": "Relu", "elu": "Elu"}
+# torch's defaults for the activations that take a parameter (LeakyReLU(0.01), ELU(1.0)).
+ACTIVATION_ATTRIBUTES = {"leaky_relu": {"alpha": 0.01}, "elu": {"alpha": 1.0}}
+NORM_EPSILON = 1e-8  # VecNormalize's, as deterministic_policy uses it
+
+
+@dataclass(frozen=True)
+class PolicyWeights:
+    """What the ONNX graph is made of: the actor MLP and the frozen normalisation."""
+
+    layers: tuple[tuple[np.ndarray, np.ndarray], ...]
+    """(weight (out, in), bias (out,)) float32 per hidden layer, then the action layer."""
+    activation: str
+    """Key of :data:`ONNX_ACTIVATIONS`, applied after every hidden layer."""
+    action_low: np.ndarray
+    """(12,) float32 lower bound the action is clipped to."""
+    action_high: np.ndarray
+    """(12,) float32 upper bound."""
+    obs_mean: np.ndarray | None = None
+    """(D,) float32 running mean of the observations (None: no normalisation)."""
+    obs_var: np.ndarray | None = None
+    """(D,) float64 running variance."""
+    clip_obs: float = 10.0
+    """Normalised observations are clipped to ±this (VecNormalize's ``clip_obs``)."""
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    policy: Path
+    spec: Path
+    iteration: int
+
+
+def policy_weights(checkpoint) -> PolicyWeights:
+    """The actor's weights and normalisation of a loaded checkpoint."""
+    from quadmimic.agents.checkpoint import _loaded, _policy_from
+
+    checkpoint = _loaded(checkpoint)
+    config = checkpoint.config
+    policy = _policy_from(
+        config, checkpoint.policy, checkpoint.optimizer, checkpoint.path / "model.zip"
+    )
+    modules = [*policy.mlp_extractor.policy_net, policy.action_net]
+    linears = [m for m in modules if hasattr(m, "weight")]
+    if len(linears) != len(config.ppo.net_arch) + 1:
+        raise CheckpointError(f"{checkpoint.path}: the actor is not the configured MLP")
+    layers = tuple(
+        (
+            m.weight.detach().numpy().astype(np.float32),
+            m.bias.detach().numpy().astype(np.float32),
+        )
+        for m in linears
+    )
+    mean = var = None
+    if checkpoint.obs_norm is not None:
+        mean, var, _ = checkpoint.obs_norm
+        mean, var = mean.astype(np.float32), np.asarray(var, dtype=np.float64)
+    elif config.ppo.normalize_observations:
+        raise CheckpointError(f"{checkpoint.path / 'obs_norm.npz'} is missing")
+    space = policy.action_space
+    return PolicyWeights(
+        layers,
+        config.ppo.activation,
+        space.low.astype(np.float32),
+        space.high.astype(np.float32),
+        mean,
+        var,
+    )
+
+
+def build_graph(weights: PolicyWeights, observation_size: int):
+    """The ONNX model (``onnx.ModelProto``) of ``weights``, checked by ``onnx.checker``."""
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    inits, nodes = [], []
+
+    def const(name: str, value: np.ndarray) -> str:
+        inits.append(numpy_helper.from_array(np.ascontiguousarray(value), name))
+        return name
+
+    x = "obs"
+    if weights.obs_mean is not None:
+        std = np.sqrt(weights.obs_var + NORM_EPSILON)
+        clip = weights.clip_obs
+        nodes += [
+            helper.make_node("Sub", [x, const("obs_mean", weights.obs_mean)], ["centred"]),
+            helper.make_node("Cast", ["centred"], ["centred64"], to=TensorProto.DOUBLE),
+            helper.make_node("Div", ["centred64", const("obs_std", std)], ["scaled64"]),
+            helper.make_node(
+                "Clip",
+                [
+                    "scaled64",
+                    const("clip_low", np.array(-clip)),
+                    const("clip_high", np.array(clip)),
+                ],
+                ["clipped64"],
+            ),
+            helper.make_node("Cast", ["clipped64"], ["normalised"], to=TensorProto.FLOAT),
+        ]
+        x = "normalised"
+    op = ONNX_ACTIVATIONS[weights.activation]
+    attributes = ACTIVATION_ATTRIBUTES.get(weights.activation, {})
+    for i, (w, b) in enumerate(weights.layers):
+        out = f"linear{i}"
+        nodes.append(
+            helper.make_node("Gemm", [x, const(f"w{i}", w), const(f"b{i}", b)], [out], transB=1)
+        )
+        x = out
+        if i < len(weights.layers) - 1:
+            nodes.append(helper.make_node(op, [x], [f"hidden{i}"], **attributes))
+            x = f"hidden{i}"
+    bounds = [const("action_low", weights.action_low), const("action_high", weights.action_high)]
+    # Clip's min/max are scalars in ONNX: per-joint bounds are Max then Min.
+    nodes += [
+        helper.make_node("Max", [x, bounds[0]], ["above_low"]),
+        helper.make_node("Min", ["above_low", bounds[1]], ["action"]),
+    ]
+    actions = weights.layers[-1][0].shape[0]
+    graph = helper.make_graph(
+        nodes,
+        "quadmimic_policy",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", observation_size])],
+        [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", actions])],
+        inits,
+    )
+    model = helper.make_model(
+        graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="quadmimic"
+    )
+    model.ir_version = 8  # what onnxruntime releases of the last years all read
+    onnx.checker.check_model(model)
+    return model
+
+
+def export_run(run: RunDirectory, out_dir: Path, checkpoint: int | None = None) -> ExportResult:
+    """Write ``policy.onnx`` and ``policy.json`` of ``run``'s checkpoint into ``out_dir``."""
+    try:
+        import onnx  # noqa: F401
+    except ImportError as exc:
+        raise RunError('bench export needs onnx: pip install "quadmimic[export]"') from exc
+    ckpt = load_checkpoint(run, checkpoint)
+    config = ckpt.config
+    weights = policy_weights(ckpt)
+    size = weights.layers[0][0].shape[1]
+    model_bytes = build_graph(weights, size).SerializeToString()
+    out_dir = Path(out_dir)
+    policy_path = write_atomic(out_dir / POLICY_FILE, model_bytes)
+    spec = policy_spec(
+        config,
+        onnx_sha256=hashlib.sha256(model_bytes).hexdigest(),
+        normalised=weights.obs_mean is not None,
+        run={
+            "path": str(run.path.resolve()),
+            "config_hash": config_hash(config),
+            "recipe": config.recipe,
+            "iteration": ckpt.iteration,
+            "clips": config.clips,
+            "backend": config.backend,
+            "seed": config.seed,
+        },
+    )
+    spec_path = write_atomic(out_dir / SPEC_FILE, json.dumps(spec, indent=2) + "\n")
+    return ExportResult(policy_path, spec_path, ckpt.iteration)
