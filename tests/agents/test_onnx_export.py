@@ -156,3 +156,17 @@ def test_a_tampered_policy_or_spec_is_refused(exported, tmp_path):
     (copy / "policy.json").unlink()
     with pytest.raises(RunError, match="missing"):
         load_spec(copy / "policy.onnx")
+
+
+def test_bench_export_and_its_errors(exported, tmp_path, capsys):
+    from quadmimic.benchmark.cli import main
+
+    run, policy_path = exported
+    assert main(["export", str(run.path), "-o", str(tmp_path / "again"), "--json"]) == 0
+    written = json.loads(capsys.readouterr().out)
+    # The same checkpoint exports to the same bytes: the file is a function of the weights.
+    assert Path(written["policy"]).read_bytes() == policy_path.read_bytes()
+    assert main(["eval", str(run.path), "--policy", str(policy_path)]) == 2
+    assert "one of them" in capsys.readouterr().err
+    assert main(["eval", "--policy", str(tmp_path / "nothing.onnx")]) == 2
+    assert "no such policy file" in capsys.readouterr().err
