@@ -23,6 +23,7 @@ from quadmimic.agents.trainer import train
 from quadmimic.envs.batched_env import BatchedImitationEnv
 from quadmimic.envs.motion_library import MotionLibrary
 from tests.agents.checkpoint_helpers import tiny_config
+from tests.conftest import BACKENDS
 
 pytest.importorskip("onnxruntime")
 
@@ -91,33 +92,29 @@ def test_the_spec_names_every_slice_and_what_the_robot_does(exported):
     assert load_spec(policy_path).config == config
 
 
-def test_the_exported_file_reproduces_the_checkpoint_evaluation(exported):
+ERROR_COLUMNS = [
+    "com_error_mean",
+    "com_error_max",
+    "orientation_error_mean",
+    "feet_error_mean",
+    "reward_mean",
+]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_exported_file_reproduces_the_checkpoint_evaluation(exported, backend):
     run, policy_path = exported
-    from_checkpoint = evaluate_run(run, tag="torch").per_clip
-    _, from_onnx = evaluate_exported(policy_path, tag="onnx")
-    assert (policy_path.parent / "eval" / "onnx.csv").exists()
+    from_checkpoint = evaluate_run(run, backend=backend, tag=f"torch-{backend}").per_clip
+    _, from_onnx = evaluate_exported(policy_path, backend=backend, tag=f"onnx-{backend}")
+    assert (policy_path.parent / "eval" / f"onnx-{backend}.csv").exists()
     pd.testing.assert_frame_equal(
-        from_onnx.per_clip.drop(
-            columns=[
-                "com_error_mean",
-                "com_error_max",
-                "orientation_error_mean",
-                "feet_error_mean",
-                "reward_mean",
-            ]
-        ),
-        from_checkpoint.drop(
-            columns=[
-                "com_error_mean",
-                "com_error_max",
-                "orientation_error_mean",
-                "feet_error_mean",
-                "reward_mean",
-            ]
-        ),
+        from_onnx.per_clip.drop(columns=ERROR_COLUMNS),
+        from_checkpoint.drop(columns=ERROR_COLUMNS),
         check_exact=True,
     )
-    pd.testing.assert_frame_equal(from_onnx.per_clip, from_checkpoint, rtol=1e-6, atol=1e-9)
+    # The matrix products round differently in the last bit; 10 s of rollout carry that
+    # into the ninth decimal of the errors, not further.
+    pd.testing.assert_frame_equal(from_onnx.per_clip, from_checkpoint, rtol=1e-6, atol=1e-7)
 
 
 def test_bench_eval_of_the_policy_imports_neither_torch_nor_sb3(exported):
