@@ -16,6 +16,7 @@ from quadmimic.envs.backends import BackendParams, create_backend
 from quadmimic.envs.config import TaskConfig
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.observation import ObservationLayout, observation
+from quadmimic.envs.randomizer import Randomizer
 from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformClipSampler
 from quadmimic.envs.state import STATE_SIZE, pack_state, unpack_state
 from quadmimic.envs.task import query_window, reward_terms, robot_features, tracking_errors
@@ -71,6 +72,9 @@ class BatchedImitationEnv:
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.action_history = np.zeros((num_envs, config.action_filter_window, 12))
         self._obs = np.zeros((num_envs, self.layout.size), dtype=np.float32)
+        self.randomizer = Randomizer(
+            config.randomization, num_envs, self.control_dt, sim.friction, self.layout.robot_size
+        )
 
     @property
     def observation_size(self) -> int:
@@ -112,6 +116,8 @@ class BatchedImitationEnv:
         self.start_times[env_ids] = start_times
         self.steps[env_ids] = 0
         self.action_history[env_ids] = 0.0
+        # After the clip and start draws: a run with randomisation samples the same episodes.
+        self.randomizer.reset(env_ids, self.rng, self.backend)
         ref = self.motions.query(clip_ids, start_times)
         self.backend.set_state(env_ids, ref.sim_state())
         self._refresh_observation(env_ids)
@@ -137,6 +143,8 @@ class BatchedImitationEnv:
             # The pose the reference asks for at the end of this control step.
             base = self.motions.query(self.clip_ids, self.times + self.control_dt).joint_pos
         targets = np.clip(base + smoothed, JOINT_LOWER, JOINT_UPPER)
+        targets = self.randomizer.delay(targets, self.steps)
+        self.randomizer.push(self.steps, self.rng, self.backend)
 
         contacts = self.backend.step(targets)
         episode_starts = self.start_times.copy()  # a diverged env's reset below replaces it
@@ -164,6 +172,7 @@ class BatchedImitationEnv:
         truncated = ~terminated & ((self.steps >= self.config.max_episode_steps) | clip_over)
         diverged = contacts.diverged
         obs = observation(state, features, window, self.config.observation_frame)
+        obs = self.randomizer.observe(obs, self.rng)
         self._obs[:] = obs
         if diverged.any():
             ids = np.flatnonzero(diverged)
@@ -189,6 +198,7 @@ class BatchedImitationEnv:
             "bad_contact": contacts.bad_contact,
             "diverged": diverged,
             **{f"{name}_error": value for name, value in errors.items()},
+            **self.randomizer.episode_values(),
         }
         return StepResult(obs, reward, terminated, truncated, terms, info)
 
@@ -198,7 +208,8 @@ class BatchedImitationEnv:
         _, window = query_window(
             self.motions, self.clip_ids[env_ids], self.times[env_ids], self.layout.reference_offsets
         )
-        self._obs[env_ids] = observation(state, features, window, self.config.observation_frame)
+        obs = observation(state, features, window, self.config.observation_frame)
+        self._obs[env_ids] = self.randomizer.observe(obs, self.rng)
 
     # -- exact resume ------------------------------------------------------------------------
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -219,6 +230,7 @@ class BatchedImitationEnv:
             "obs": self._obs.copy(),
             "sim_state": pack_state(self.backend.get_state()),
             **({"physics": snapshot()} if snapshot is not None else {}),
+            **self.randomizer.state_dict(),
         }
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
@@ -241,6 +253,9 @@ class BatchedImitationEnv:
         clip_ids, steps = np.asarray(state["clip_ids"]), np.asarray(state["steps"])
         if np.any((clip_ids < 0) | (clip_ids >= len(self.motions))) or np.any(steps < 0):
             raise ValueError("env state: clip ids or steps out of range")
+        self.randomizer.check_state(state)
+        # The per-env parameters first: a world file carries no masses or frictions.
+        self.randomizer.load_state_dict(state, self.backend)
         load = getattr(self.backend, "load_physics_snapshot", None)
         exact = load is not None and "physics" in state and load(np.asarray(state["physics"]))
         if not exact:

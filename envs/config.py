@@ -24,6 +24,7 @@ from quadmimic.assets.validation import (
     require,
     shown,
 )
+from quadmimic.envs.randomization import RandomizationConfig
 from quadmimic.envs.sampling import StartSamplingConfig
 
 PAPER_REFERENCE_OFFSETS = (-1.0, -0.5, -0.2, -0.02, 0.02, 0.2, 0.5, 1.0)
@@ -216,9 +217,20 @@ class TaskConfig:
         default_factory=StartSamplingConfig, metadata=NEW_SWITCH
     )
     """Where in its clip a training episode starts (uniform: the paper)."""
+    randomization: RandomizationConfig = field(
+        default_factory=RandomizationConfig, metadata=NEW_SWITCH
+    )
+    """Domain randomisation drawn per episode (all off: the paper)."""
 
     def __post_init__(self) -> None:
         check_fields(self, "")
+        latency = self.randomization.latency_ms_range
+        steps = [ms / 1000.0 / self.sim.control_dt for ms in latency or ()]
+        require(
+            all(abs(k - round(k)) < 1e-6 for k in steps),
+            f"task.randomization.latency_ms_range {latency} must be multiples of the control "
+            f"period ({self.sim.control_dt * 1000:g} ms): latency is whole control steps",
+        )
         require(
             self.observation_frame in ("world", "heading"),
             f"observation_frame must be 'world' or 'heading', got {self.observation_frame!r}",

@@ -41,6 +41,14 @@ class PhysicsBackend(Protocol):
     def step(self, targets: np.ndarray) -> StepContacts:
         """Hold PD targets (N, 12) for one control step (all substeps)."""
 
+    def set_env_params(self, env_ids: np.ndarray, params: EnvParams) -> None:
+        """Give envs ``env_ids`` their own ground and robot parameters (``params`` has one
+        row per id); until called, every env has the nominal ones of :class:`BackendParams`."""
+
+    def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
+        """Add ``delta`` (len(env_ids), 3) to the base's linear velocity (world frame, m/s),
+        touching nothing else of the state: a push."""
+
     def close(self) -> None:
         """Release engine resources."""
 
@@ -61,6 +69,66 @@ class ExactStateBackend(Protocol):
     def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
         """Restore what :meth:`physics_snapshot` returned; False when this snapshot cannot be
         used here (the caller then sets every env's generalized state)."""
+
+
+ENV_PARAM_FIELDS = (
+    "friction",
+    "added_mass",
+    "com_offset",
+    "kp_scale",
+    "kd_scale",
+    "motor_strength",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class EnvParams:
+    """Per-env physical parameters, one row per env (what domain randomisation draws).
+
+    The nominal row (:meth:`nominal`) is the robot of :class:`BackendParams`: set on an env,
+    it changes nothing of what that env computes.
+    """
+
+    friction: np.ndarray
+    """(n,) foot-ground friction μ."""
+    added_mass: np.ndarray
+    """(n,) kg added to the trunk."""
+    com_offset: np.ndarray
+    """(n, 3) shift of the trunk's centre of mass in its link frame (m)."""
+    kp_scale: np.ndarray
+    """(n,) factor on the PD position gain."""
+    kd_scale: np.ndarray
+    """(n,) factor on the PD damping."""
+    motor_strength: np.ndarray
+    """(n,) factor on the delivered torque and its limit."""
+
+    @classmethod
+    def nominal(cls, n: int, friction: float) -> EnvParams:
+        """``n`` rows of the unrandomised robot on ground of friction ``friction``."""
+        ones = np.ones(n)
+        return cls(ones * friction, np.zeros(n), np.zeros((n, 3)), ones, ones.copy(), ones.copy())
+
+    def take(self, ids: np.ndarray) -> EnvParams:
+        """The rows ``ids`` (copies)."""
+        return EnvParams(*(getattr(self, f)[ids].copy() for f in ENV_PARAM_FIELDS))
+
+    def to_array(self) -> np.ndarray:
+        """(n, 8) float64: friction, added mass, CoM offset (3), kp, kd, strength."""
+        columns = [getattr(self, f).reshape(len(self.friction), -1) for f in ENV_PARAM_FIELDS]
+        return np.concatenate(columns, axis=1).astype(np.float64)
+
+    @classmethod
+    def from_array(cls, rows: np.ndarray) -> EnvParams:
+        """Inverse of :meth:`to_array`."""
+        rows = np.asarray(rows, dtype=np.float64)
+        if rows.ndim != 2 or rows.shape[1] != 8:
+            raise ValueError(f"env params must be (n, 8), got {rows.shape}")
+        r = rows.copy()
+        return cls(r[:, 0], r[:, 1], r[:, 2:5], r[:, 5], r[:, 6], r[:, 7])
+
+    def __setitem__(self, ids: np.ndarray, other: EnvParams) -> None:
+        for f in ENV_PARAM_FIELDS:
+            getattr(self, f)[ids] = getattr(other, f)
 
 
 @dataclass(frozen=True)

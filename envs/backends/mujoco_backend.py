@@ -6,11 +6,15 @@ with the PD targets held for all substeps, so there is no per-env Python loop in
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
+from quadmimic.assets.robot.a1 import TRUNK_LINK
 from quadmimic.assets.robot.rotations import quat_to_matrix
-from quadmimic.envs.backends.base import BackendParams, StepContacts
+from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
 from quadmimic.envs.backends.mujoco_model import (
+    FLOOR,
     SENSOR_FLOOR_ALL,
     SENSOR_FOOT,
     SENSOR_SELF,
@@ -53,6 +57,8 @@ class MujocoBackend:
         self._datas = [mujoco.MjData(self.model) for _ in range(nthread)]
         # nthread=0 runs on the calling thread: no pool hand-off cost for a single worker.
         self._pool = rollout.Rollout(nthread=nthread if nthread > 1 else 0)
+        # One shared model; an env gets its own copy only once set_env_params gives it
+        # parameters of its own (rollout takes one model per env).
         self._models = [self.model] * num_envs
         self._control = np.zeros((num_envs, params.substeps, self.model.nu))
         self._state = np.zeros((num_envs, nstate))
@@ -103,6 +109,34 @@ class MujocoBackend:
             )
         self._state[:] = snapshot
         return True
+
+    # -- per-env parameters -----------------------------------------------------------------
+    def set_env_params(self, env_ids: np.ndarray, params: EnvParams) -> None:
+        """Write ``params`` into each env's own ``MjModel`` copy (made on first use): floor
+        friction, trunk mass and CoM, actuator gains, damping and force range."""
+        import mujoco
+
+        base = self.model
+        floor, trunk = base.geom(FLOOR).id, base.body(TRUNK_LINK).id
+        kp, kd = self.params.kp, self.params.kd
+        for i, k in enumerate(np.asarray(env_ids).tolist()):
+            if self._models[k] is base:
+                self._models[k] = copy.copy(base)
+            model = self._models[k]
+            strength = params.motor_strength[i]
+            model.geom_friction[floor, 0] = params.friction[i]
+            model.body_mass[trunk] = base.body_mass[trunk] + params.added_mass[i]
+            model.body_ipos[trunk] = base.body_ipos[trunk] + params.com_offset[i]
+            model.actuator_gainprm[:, 0] = kp * params.kp_scale[i] * strength
+            model.actuator_biasprm[:, 1] = -kp * params.kp_scale[i] * strength
+            model.actuator_biasprm[:, 2] = -kd * params.kd_scale[i] * strength
+            model.actuator_forcerange[:] = base.actuator_forcerange * strength
+            # The subtree masses (and the solver's inverse weights) follow the new mass.
+            mujoco.mj_setConst(model, self._datas[0])
+
+    def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
+        """Add ``delta`` (world frame) to the free joint's linear velocity: a push."""
+        self._state[np.asarray(env_ids), _QVEL.start : _QVEL.start + 3] += delta
 
     # -- stepping ----------------------------------------------------------------------------
     def step(self, targets: np.ndarray) -> StepContacts:

@@ -39,7 +39,7 @@ import numpy as np
 
 from quadmimic.assets.robot.model import load_robot
 from quadmimic.assets.robot.rotations import cross, quat_to_matrix
-from quadmimic.envs.backends.base import BackendParams, StepContacts
+from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
 from quadmimic.envs.backends.pybullet_model import (
     RobotLayout,
     configure_world,
@@ -84,6 +84,9 @@ class PybulletWorld:
         self._effort = robot.effort_limit.copy()
         self._parked = parked_state(1)[0]
         self.layout: RobotLayout | None = None  # read from the first robot loaded
+        # Per-env parameters (EnvParams.to_array rows) once set_env_params was called; until
+        # then the PD loop uses the scalar gains, as it always did.
+        self.env_params: np.ndarray | None = None
         self.client = pybullet.connect(pybullet.DIRECT)
         cid = self.client
         # Disconnect when garbage collected without close(): PyBullet has a fixed number of
@@ -118,6 +121,51 @@ class PybulletWorld:
         body, self.layout = load_robot_body(p, cid, self._urdf, self.origin[k], group, self.layout)
         self.bodies[k] = body
         self._env_of_body[body] = k
+        if self.env_params is not None:  # a rebuilt robot keeps its env's parameters
+            self._apply_dynamics(k)
+
+    # -- per-env parameters -------------------------------------------------------------------
+    def set_env_params(self, ids: np.ndarray, rows: np.ndarray) -> None:
+        """Give envs ``ids`` (local) the parameters ``rows`` (:meth:`EnvParams.to_array`)."""
+        params = EnvParams.from_array(rows)
+        if np.any(params.com_offset != 0.0):
+            raise ValueError(
+                "PyBullet cannot move a link's centre of mass (changeDynamics has no such "
+                "argument): task.randomization.com_offset_range is MuJoCo only"
+            )
+        if self.env_params is None:
+            self.env_params = EnvParams.nominal(self.num, self.params.friction).to_array()
+            info = self._p.getDynamicsInfo(int(self.bodies[0]), -1, physicsClientId=self.client)
+            self._nominal_mass = info[0]
+        ids = np.asarray(ids, dtype=np.int64)
+        self.env_params[ids] = params.to_array()
+        for k in ids.tolist():
+            self._apply_dynamics(k)
+
+    def _apply_dynamics(self, k: int) -> None:
+        """Env k's friction and trunk mass on its robot (the PD loop reads the gains)."""
+        p, cid, body, row = self._p, self.client, int(self.bodies[k]), self.env_params[k]
+        # PyBullet multiplies the two frictions and the ground has sim.friction: the robot's
+        # links get the ratio, so a robot-ground contact has exactly this env's μ.
+        ratio = float(row[0] / self.params.friction)
+        for link in range(-1, self.layout.num_links):
+            p.changeDynamics(body, link, lateralFriction=ratio, physicsClientId=cid)
+        p.changeDynamics(body, -1, mass=float(self._nominal_mass + row[1]), physicsClientId=cid)
+
+    def add_base_velocity(self, ids: np.ndarray, delta: np.ndarray) -> None:
+        """Add ``delta`` (world frame) to the linear velocity of envs ``ids`` (local): a push.
+
+        The base's centre of mass and its link origin share the angular velocity, so the same
+        delta moves both; nothing else of the state (nor the contact caches) is touched.
+        """
+        p, cid = self._p, self.client
+        ids = np.asarray(ids, dtype=np.int64)
+        for k, dv in zip(ids.tolist(), np.asarray(delta).tolist(), strict=True):
+            body = int(self.bodies[k])
+            lin, ang = p.getBaseVelocity(body, physicsClientId=cid)
+            new = [a + b for a, b in zip(lin, dv, strict=True)]
+            p.resetBaseVelocity(body, new, ang, physicsClientId=cid)
+        self.read_state(ids)
 
     # -- state -------------------------------------------------------------------------------
     def set_state(self, ids: np.ndarray, rows: np.ndarray) -> None:
@@ -242,6 +290,11 @@ class PybulletWorld:
         plane, env_of, foot_of = self.plane, self._env_of_body, self.layout.foot_of_link
         bodies = [int(b) for b in self.bodies]
         kp, kd, effort, limit = params.kp, params.kd, self._effort, params.max_joint_speed
+        if self.env_params is not None:  # per env: (num, 1) columns broadcast over joints
+            strength = self.env_params[:, 7:8]
+            kp = kp * self.env_params[:, 5:6] * strength
+            kd = kd * self.env_params[:, 6:7] * strength
+            effort = effort * strength
         diverged = self._poisoned.copy()
         self._poisoned[:] = False
         bad = np.zeros(self.num, dtype=bool)
@@ -367,6 +420,24 @@ class PybulletBackend:
             self._world.set_state(env_ids, rows)
         else:
             self._pool.set_state(env_ids, rows)
+
+    def set_env_params(self, env_ids: np.ndarray, params: EnvParams) -> None:
+        """Per-robot dynamics (``changeDynamics``: friction, trunk mass) and PD gains."""
+        env_ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
+        rows = params.to_array()
+        if self._world is not None:
+            self._world.set_env_params(env_ids, rows)
+        else:
+            self._pool.set_env_params(env_ids, rows)
+
+    def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
+        """A push: ``delta`` (len(env_ids), 3) added to each base's linear velocity."""
+        env_ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
+        delta = np.asarray(delta, dtype=np.float64).reshape(len(env_ids), 3)
+        if self._world is not None:
+            self._world.add_base_velocity(env_ids, delta)
+        else:
+            self._pool.add_base_velocity(env_ids, delta)
 
     def get_state(self) -> SimState:
         """Copies of the states after the last ``set_state`` or ``step`` (no engine call)."""

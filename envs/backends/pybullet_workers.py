@@ -56,8 +56,9 @@ def _views(buffers, num_envs: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _worker_main(conn, buffers, num_envs: int, lo: int, hi: int, params: BackendParams) -> None:
-    """Serve ``("step",)``, ``("set", local_ids)``, ``("snapshot",)``, ``("restore", blob)``
-    and ``("close",)`` for envs lo..hi-1."""
+    """Serve ``("step",)``, ``("set", local_ids)``, ``("params", local_ids, rows)``,
+    ``("push", local_ids, delta)``, ``("snapshot",)``, ``("restore", blob)`` and
+    ``("close",)`` for envs lo..hi-1."""
     state, targets, flags = _views(buffers, num_envs)
     try:
         world = PybulletWorld(params, np.arange(lo, hi), state=state[lo:hi])
@@ -84,6 +85,10 @@ def _worker_main(conn, buffers, num_envs: int, lo: int, hi: int, params: Backend
                 elif message[0] == "set":
                     ids = message[1]
                     world.set_state(ids, state[lo + ids])
+                elif message[0] == "params":
+                    world.set_env_params(message[1], message[2])
+                elif message[0] == "push":
+                    world.add_base_velocity(message[1], message[2])
                 elif message[0] == "snapshot":
                     reply = world.snapshot()
                 elif message[0] == "restore":
@@ -170,6 +175,24 @@ class WorkerPool:
                 conn.send(("set", local))
                 busy.append(conn)
         self._collect(busy)
+
+    def _per_shard(self, command: str, env_ids: np.ndarray, rows: np.ndarray) -> None:
+        """Send ``(command, local_ids, rows)`` to the workers owning some of ``env_ids``."""
+        busy = []
+        for conn, (lo, hi) in zip(self._conns, self.bounds, strict=True):
+            mine = (env_ids >= lo) & (env_ids < hi)
+            if mine.any():
+                conn.send((command, env_ids[mine] - lo, rows[mine]))
+                busy.append(conn)
+        self._collect(busy)
+
+    def set_env_params(self, env_ids: np.ndarray, rows: np.ndarray) -> None:
+        """Per-env parameter rows (``EnvParams.to_array``) to the workers that own them."""
+        self._per_shard("params", env_ids, rows)
+
+    def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
+        """Pushes to the workers that own them; the state array is current afterwards."""
+        self._per_shard("push", env_ids, delta)
 
     def step(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         self._targets[:] = targets
