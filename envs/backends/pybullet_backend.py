@@ -136,7 +136,7 @@ class PybulletWorld:
         if self.env_params is None:
             self.env_params = EnvParams.nominal(self.num, self.params.friction).to_array()
             info = self._p.getDynamicsInfo(int(self.bodies[0]), -1, physicsClientId=self.client)
-            self._nominal_mass = info[0]
+            self._nominal_mass, self._nominal_inertia = info[0], list(info[2])
         ids = np.asarray(ids, dtype=np.int64)
         self.env_params[ids] = params.to_array()
         for k in ids.tolist():
@@ -151,6 +151,9 @@ class PybulletWorld:
         for link in range(-1, self.layout.num_links):
             p.changeDynamics(body, link, lateralFriction=ratio, physicsClientId=cid)
         p.changeDynamics(body, -1, mass=float(self._nominal_mass + row[1]), physicsClientId=cid)
+        # A new mass makes PyBullet recompute the inertia from the collision shapes; the
+        # URDF's is put back (MuJoCo's added mass keeps the inertia too).
+        p.changeDynamics(body, -1, localInertiaDiagonal=self._nominal_inertia, physicsClientId=cid)
 
     def add_base_velocity(self, ids: np.ndarray, delta: np.ndarray) -> None:
         """Add ``delta`` (world frame) to the linear velocity of envs ``ids`` (local): a push.
