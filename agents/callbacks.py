@@ -35,7 +35,14 @@ TRAIN_KEYS = (
 EVAL_KEYS = ("eval/clips", "eval/survived", "eval/tracked", "eval/com_error", "eval/seconds")
 
 
-def metric_columns(reward_terms: tuple[str, ...], sampler_keys: tuple[str, ...]) -> list[str]:
+def metric_columns(
+    reward_terms: tuple[str, ...],
+    sampler_keys: tuple[str, ...],
+    randomization_keys: tuple[str, ...] = (),
+) -> list[str]:
+    """The columns of ``metrics.csv``; ``randomization_keys`` (``randomization/<name>``, the
+    mean draw of the iteration's ended episodes) only where randomisation is on, so the
+    tables of every other run keep their columns."""
     return [
         "iteration",
         "timesteps",
@@ -54,6 +61,7 @@ def metric_columns(reward_terms: tuple[str, ...], sampler_keys: tuple[str, ...])
         *TRAIN_KEYS,
         *sampler_keys,
         *EVAL_KEYS,
+        *randomization_keys,
     ]
 
 
@@ -142,7 +150,7 @@ class IterationCallback(BaseCallback):
             row["train/episode_reward_mean"] = float(np.mean([e["r"] for e in self.episodes]))
             row["train/episode_length_mean"] = float(np.mean([e["l"] for e in self.episodes]))
             for key in self.episodes[0]:
-                if key.startswith("reward/"):
+                if key.startswith(("reward/", "randomization/")):
                     row[key] = float(np.mean([e[key] for e in self.episodes]))
         logged = self.model.logger.name_to_value
         row.update({k: float(logged[k]) for k in TRAIN_KEYS if k in logged})

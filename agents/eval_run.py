@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
-from quadmimic.agents.evaluate import ClipEvaluator, summarize_by_type
+from quadmimic.agents.evaluate import ClipEvaluator, disturbances, summarize_by_type
 from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory, RunError
 from quadmimic.assets.storage import write_atomic
 from quadmimic.envs.motion_library import MotionLibrary
@@ -42,7 +42,12 @@ def evaluate_run(
     record: tuple[str, ...] | list[str] = (),  # clip names or motion types (first clip)
     tag: str | None = None,
     record_first: int = 0,
+    push: float = 0.0,
+    latency_ms: float = 0.0,
 ) -> EvalRunResult:
+    """Evaluate a checkpoint and store the tables under ``tag``; ``push`` (m/s) and
+    ``latency_ms`` evaluate under fixed disturbances (:func:`~quadmimic.agents.evaluate.
+    disturbances`; 0: none)."""
     config = run.load_config()
     ckpt = load_checkpoint(run, checkpoint)
     clips = clips or config.clips
@@ -54,8 +59,18 @@ def evaluate_run(
     if tag is None:
         mu = config.task.sim.friction if friction is None else friction
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-iter{ckpt.iteration}"
+        if push > 0 or latency_ms > 0:
+            tag += f"-push{push:g}-lat{latency_ms:g}"
 
-    evaluator = ClipEvaluator(motions, config.task, config.eval, backend=backend, friction=friction)
+    disturbed = push > 0 or latency_ms > 0
+    evaluator = ClipEvaluator(
+        motions,
+        config.task,
+        config.eval,
+        backend=backend,
+        friction=friction,
+        randomization=disturbances(push, latency_ms) if disturbed else None,
+    )
     try:
         result = evaluator.run(load_policy(ckpt), record=record_ids)
     finally:
@@ -69,6 +84,7 @@ def evaluate_run(
         "clips": clips,
         "backend": backend,
         "friction": config.task.sim.friction if friction is None else friction,
+        **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
         **{k: v for k, v in result.summary().items()},
     }
     write_atomic(run.eval_path(tag), json.dumps(meta, indent=2) + "\n")

@@ -8,6 +8,7 @@ feet error, mean reward, and ``tracked`` (survived and all mean errors under the
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -18,6 +19,7 @@ from quadmimic.agents.config import EvalConfig
 from quadmimic.envs.batched_env import BatchedImitationEnv
 from quadmimic.envs.config import TaskConfig, override
 from quadmimic.envs.motion_library import MotionLibrary
+from quadmimic.envs.randomization import RandomizationConfig
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -87,11 +89,31 @@ class EvaluationResult:
         }
 
 
-def evaluation_task(task: TaskConfig, motions: MotionLibrary, friction: float | None) -> TaskConfig:
+def disturbances(
+    push: float = 0.0, latency_ms: float = 0.0, push_interval_s: float = 2.0
+) -> RandomizationConfig:
+    """Fixed disturbances to evaluate at: pushes of ``push`` m/s (directions and times drawn
+    from the evaluator's seeded generator, the same on every backend) every ~``push_interval_s``
+    and an action latency of ``latency_ms``; zero is off (no draws at all)."""
+    return RandomizationConfig(
+        push_velocity_range=(push, push) if push > 0 else None,
+        push_interval_s=push_interval_s,
+        latency_ms_range=(latency_ms, latency_ms) if latency_ms > 0 else None,
+    )
+
+
+def evaluation_task(
+    task: TaskConfig,
+    motions: MotionLibrary,
+    friction: float | None,
+    randomization: RandomizationConfig | None = None,
+) -> TaskConfig:
     """The task for evaluation: start at t = 0, run to the end of the longest clip.
 
     Only the paper's contact rule ends an evaluated episode, whatever the recipe trained
-    with, so ``survived`` and ``tracked`` mean the same for every recipe.
+    with, so ``survived`` and ``tracked`` mean the same for every recipe. Evaluation is at
+    the nominal robot whatever the training randomised, plus ``randomization`` if given (e.g.
+    :func:`disturbances`).
     """
     changes = {
         "reference_state_init": False,
@@ -103,6 +125,7 @@ def evaluation_task(task: TaskConfig, motions: MotionLibrary, friction: float | 
     }
     if friction is not None:
         changes["sim.friction"] = friction
+    task = dataclasses.replace(task, randomization=randomization or RandomizationConfig())
     return override(task, changes)
 
 
@@ -116,10 +139,11 @@ class ClipEvaluator:
         config: EvalConfig | None = None,
         backend: str = "mujoco",
         friction: float | None = None,
+        randomization: RandomizationConfig | None = None,
     ):
         self.motions = motions
         self.config = config = config or EvalConfig()
-        self.task = evaluation_task(task, motions, friction)
+        self.task = evaluation_task(task, motions, friction, randomization)
         self.num_envs = min(len(motions), config.max_envs)
         self._backend = backend
         self.env = self._new_env()
@@ -145,6 +169,9 @@ class ClipEvaluator:
             self.env.close()
             self.env = self._new_env()
         self._used = True
+        if self.task.randomization.enabled:
+            # Every evaluation draws the same pushes, however many ran before it.
+            self.env.rng = np.random.default_rng(0)
         rows, rollouts = [], {}
         for start in range(0, len(ids), self.num_envs):
             wave = ids[start : start + self.num_envs]
@@ -261,6 +288,7 @@ __all__ = [
     "ClipEvaluator",
     "EvaluationResult",
     "Rollout",
+    "disturbances",
     "evaluation_task",
     "summarize_by_type",
 ]

@@ -20,6 +20,10 @@ per env step; AMS still reclassifies the clips after the same number of env step
 paper's K = 200 (100 iterations of 6,400 samples). With 100 envs the tracked-clip count
 peaked at 18 of 19 within 30 min in two seeds; with 200 it reached 19 in both (README).
 The larger batch of PPO at scale: rsl_rl and mjlab train with thousands of envs.
+
+``randomized`` is the paper's setup with domain randomisation on
+(:data:`~quadmimic.envs.randomization.RANDOMIZED`, whose comments give each range's reason);
+the ``robustness`` experiment compares it with ``paper`` on a friction x push x latency grid.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from types import MappingProxyType
 from typing import Any
 
 from quadmimic.envs.config import ConfigError
+from quadmimic.envs.randomization import RANDOMIZED
 
 TRACKING: Mapping[str, Any] = MappingProxyType(
     {
@@ -45,7 +50,7 @@ TRACKING: Mapping[str, Any] = MappingProxyType(
 )
 
 RECIPES: Mapping[str, Mapping[str, Any]] = MappingProxyType(
-    {"paper": MappingProxyType({}), "tracking": TRACKING}
+    {"paper": MappingProxyType({}), "tracking": TRACKING, "randomized": RANDOMIZED}
 )
 
 # Each lever of the suite's recipe and the value that switches it off (the paper's), for

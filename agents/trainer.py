@@ -103,7 +103,9 @@ def train(
     motions, sampler, batched, venv = build_training_env(config, motions)
     evaluator = ClipEvaluator(motions, config.task, config.eval, backend=config.backend)
 
-    metrics = MetricsTable(run.metrics_path, metric_columns(REWARD_TERMS, tuple(sampler.stats())))
+    drawn = tuple(batched.randomizer.episode_values())
+    columns = metric_columns(REWARD_TERMS, tuple(sampler.stats()), drawn)
+    metrics = MetricsTable(run.metrics_path, columns)
     start_iteration, wall_offset = 0, 0.0
     checkpoint = None
     if resume and run.latest_checkpoint() is not None:

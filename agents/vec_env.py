@@ -3,7 +3,8 @@
 Finished envs are reset automatically, as SB3 expects: their last observation goes to
 ``infos[i]["terminal_observation"]`` and a time-limit end sets ``TimeLimit.truncated``.
 Episode return, length and per-term reward sums are reported in ``infos[i]["episode"]``
-(``r``, ``l``, ``t`` as SB3's Monitor does, plus ``reward/<term>``), so no Monitor wrapper is
+(``r``, ``l``, ``t`` as SB3's Monitor does, plus ``reward/<term>`` and, with domain
+randomisation on, the episode's draws as ``randomization/<name>``), so no Monitor wrapper is
 needed.
 """
 
@@ -72,6 +73,14 @@ class ImitationVecEnv(VecEnv):
                     "t": elapsed,
                 }
                 episode.update({f"reward/{k}": float(v[i]) for k, v in self._episode_terms.items()})
+                # The draws of the episode that ended (the reset below draws the next ones).
+                episode.update(
+                    {
+                        k: float(v[i])
+                        for k, v in result.info.items()
+                        if k.startswith("randomization/")
+                    }
+                )
                 infos[i]["episode"] = episode
                 infos[i]["clip_id"] = int(self.batched.clip_ids[i])
                 infos[i]["diverged"] = bool(result.info["diverged"][i])

@@ -97,6 +97,8 @@ def _eval(args: argparse.Namespace) -> int:
         friction=args.friction,
         backend=args.backend,
         record=tuple(args.record or ()),
+        push=args.push,
+        latency_ms=args.latency_ms,
     )
     recordings = write_recordings(run, result.rollouts)
     if args.json:
@@ -175,6 +177,12 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     ev.add_argument("--clips", help="clip set (default: the run's training clips)")
     ev.add_argument("--friction", type=float, help="ground friction μ (default: as trained)")
     ev.add_argument("--backend", help="physics backend (default: as trained)")
+    ev.add_argument(
+        "--push", type=float, default=0.0, help="pushes of this many m/s every ~2 s (default 0)"
+    )
+    ev.add_argument(
+        "--latency-ms", type=float, default=0.0, help="action latency, whole control steps"
+    )
     ev.add_argument("--checkpoint", type=int, help="iteration (default: the latest)")
     ev.add_argument("--record", nargs="*", metavar="CLIP", help="clip names to record (Rerun)")
     ev.add_argument("--json", action="store_true")
