@@ -44,15 +44,23 @@ def evaluate_run(
     record_first: int = 0,
     push: float = 0.0,
     latency_ms: float = 0.0,
+    loaded: dict | None = None,
 ) -> EvalRunResult:
     """Evaluate a checkpoint and store the tables under ``tag``; ``push`` (m/s) and
     ``latency_ms`` evaluate under fixed disturbances (:func:`~quadmimic.agents.evaluate.
-    disturbances`; 0: none)."""
+    disturbances`; 0: none). ``loaded``: a dict the caller keeps across evaluations of one
+    run, so a grid of them loads each checkpoint, policy and clip set once."""
+    loaded = {} if loaded is None else loaded
     config = run.load_config()
-    ckpt = load_checkpoint(run, checkpoint)
+    if ("checkpoint", checkpoint) not in loaded:
+        ckpt = load_checkpoint(run, checkpoint)
+        loaded[("checkpoint", checkpoint)] = (ckpt, load_policy(ckpt))
+    ckpt, policy = loaded[("checkpoint", checkpoint)]
     clips = clips or config.clips
     backend = backend or config.backend
-    motions = MotionLibrary.from_clip_set(clips)
+    if ("clips", clips) not in loaded:
+        loaded[("clips", clips)] = MotionLibrary.from_clip_set(clips)
+    motions = loaded[("clips", clips)]
     names = list(motions.names)
     record_ids = [_clip_index(motions, clips, item) for item in record]
     record_ids += [i for i in range(min(record_first, len(motions))) if i not in record_ids]
@@ -72,7 +80,7 @@ def evaluate_run(
         randomization=disturbances(push, latency_ms) if disturbed else None,
     )
     try:
-        result = evaluator.run(load_policy(ckpt), record=record_ids)
+        result = evaluator.run(policy, record=record_ids)
     finally:
         evaluator.close()
     by_type = summarize_by_type(result.per_clip)

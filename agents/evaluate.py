@@ -17,7 +17,7 @@ import pandas as pd
 
 from quadmimic.agents.config import EvalConfig
 from quadmimic.envs.batched_env import BatchedImitationEnv
-from quadmimic.envs.config import TaskConfig, override
+from quadmimic.envs.config import TaskConfig, override, require
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.randomization import RandomizationConfig
 
@@ -95,6 +95,10 @@ def disturbances(
     """Fixed disturbances to evaluate at: pushes of ``push`` m/s (directions and times drawn
     from the evaluator's seeded generator, the same on every backend) every ~``push_interval_s``
     and an action latency of ``latency_ms``; zero is off (no draws at all)."""
+    require(
+        push >= 0 and latency_ms >= 0,
+        f"push ({push}) and latency ({latency_ms} ms) must be >= 0",
+    )
     return RandomizationConfig(
         push_velocity_range=(push, push) if push > 0 else None,
         push_interval_s=push_interval_s,

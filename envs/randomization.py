@@ -131,9 +131,9 @@ RANDOMIZED: Mapping[str, Any] = MappingProxyType(
         "task.randomization.friction_range": (0.4, 1.25),
         # legged_gym's ±1 kg on the base: a payload of a fifth of the A1's trunk.
         "task.randomization.added_mass_range": (-1.0, 1.0),
-        # ±3 cm per axis, within the 2–5 cm of CoM shifts in legged-robot work (Walk These
-        # Ways, mjlab's velocity task): the A1's battery and payload sit off-centre.
-        "task.randomization.com_offset_range": (-0.03, 0.03),
+        # No CoM shift: PyBullet cannot move a link's inertial frame, and the recipe must
+        # train on both engines. On MuJoCo, legged-robot work shifts it 2–5 cm (Walk These
+        # Ways, mjlab's velocity task): add task.randomization.com_offset_range=[-0.03,0.03].
         # ±10 % on the gains: the servo's gains are set in firmware, but its delivered
         # stiffness depends on temperature and gearbox friction (RMA, legged_gym).
         "task.randomization.kp_scale_range": (0.9, 1.1),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from quadmimic.envs.config import ConfigError
+from quadmimic.envs.randomization import RANDOMIZED
 from quadmimic.experiments.spec import (
     Budget,
     Evaluation,
@@ -43,6 +44,12 @@ FINDINGS_CLIPS = {
     "multi_jump": "nightly:jump_000",  # five jumps in 10 s, not in any findings training set
 }
 
+ROBUSTNESS_SMOKE_GRID = {
+    "frictions": (0.3, 1.5),
+    "pushes": (0.0, 1.0),
+    "latencies_ms": (0.0, 20.0),
+}
+
 PRESETS: dict[str, Preset] = by_name(
     Preset(
         "smoke",
@@ -55,6 +62,9 @@ PRESETS: dict[str, Preset] = by_name(
         },
         iterations=4,
         overrides=SMOKE_OVERRIDES,
+        # The corners of the grid only: 2 x 2 x 2 evaluations of the 4 s star stand-in per
+        # variant and backend (32 in all, about a second each).
+        budgets={"robustness": Budget(4, grid=ROBUSTNESS_SMOKE_GRID)},
     ),
     Preset(
         "findings-smoke",
@@ -72,6 +82,7 @@ PRESETS: dict[str, Preset] = by_name(
         budgets={
             "obs_window": Budget(4, {"train": "smoke:jump"}),
             "sim2sim": Budget(2, {"train": "smoke:trot"}),
+            "robustness": Budget(4, grid=ROBUSTNESS_SMOKE_GRID),
         },
         recipe="tracking",
     ),
@@ -120,7 +131,36 @@ ACTION_PRIOR = Variant(
     "action_prior", "offsets from the reference", {"env": "a1_imitation_action_prior"}
 )
 TRAIN_SET = Evaluation("train", clips="train")
+# The paper's friction finding is the push-0, latency-0 row of this grid (on the same star
+# evaluations friction_sweep stores, so they are run once).
+ROBUSTNESS_GRID = Evaluation(
+    "star",
+    clips="star",
+    frictions=(0.3, 0.8, 1.5),
+    pushes=(0.0, 0.5, 1.0),
+    latencies_ms=(0.0, 20.0, 40.0),
+    backends=("all",),
+)
 
+ROBUSTNESS = Experiment(
+    "robustness",
+    "Robustness: trained with and without domain randomisation, on a disturbance grid",
+    "Sec. V-B: trained at friction 0.8 without randomisation, ours completes the star "
+    "trace at 0.3 and 1.5 (the grid's push-0, latency-0 row); not in the paper: pushes, "
+    "latency and randomised training",
+    variants=(
+        OURS,
+        Variant(
+            "randomized",
+            "randomized: friction, mass, gains, motors, latency, noise, pushes",
+            RANDOMIZED,
+        ),
+    ),
+    evaluations=(ROBUSTNESS_GRID,),
+    report=ReportSpec(summary="robustness", training_curves=False, type_table=False),
+    # The nightly and findings budgets were measured without it: there it runs by name.
+    in_all=("smoke",),
+)
 EXPERIMENTS: dict[str, Experiment] = by_name(
     Experiment(
         "obs_window",
@@ -303,15 +343,21 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
             ),
         ),
     ),
+    ROBUSTNESS,
 )
 
 ALL = "all"
 
 
-def experiment_names(name: str) -> list[str]:
-    """``all`` → every experiment; else the one named (ConfigError with the known ones)."""
+def experiment_names(name: str, preset_name: str | None = None) -> list[str]:
+    """``all`` → every experiment (of ``preset_name``'s ``all``, if given: see
+    :attr:`Experiment.in_all`); else the one named (ConfigError with the known ones)."""
     if name == ALL:
-        return list(EXPERIMENTS)
+        return [
+            n
+            for n, e in EXPERIMENTS.items()
+            if preset_name is None or e.in_all is None or preset_name in e.in_all
+        ]
     if name not in EXPERIMENTS:
         raise ConfigError(f"unknown experiment {name!r} (known: {', '.join([*EXPERIMENTS, ALL])})")
     return [name]

@@ -21,7 +21,7 @@ from quadmimic.assets.motions.real import RealMotionsMissing
 from quadmimic.envs.backends import available_backends
 from quadmimic.envs.config import to_dict
 from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
-from quadmimic.experiments.spec import Experiment, Preset
+from quadmimic.experiments.spec import Evaluation, Experiment, Preset
 
 
 @dataclass(frozen=True)
@@ -32,10 +32,16 @@ class EvalJob:
     backend: str
     checkpoint_fraction: float
     record: int = 0  # the first clips of the set to record
+    push: float = 0.0  # m/s, seeded directions and times (agents.evaluate.disturbances)
+    latency_ms: float = 0.0
 
     def tag(self, iteration: int) -> str:
         mu = "train" if self.friction is None else f"{self.friction:g}"
-        return f"{self.evaluation}-{self.backend}-mu{mu}-iter{iteration}"
+        tag = f"{self.evaluation}-{self.backend}-mu{mu}-iter{iteration}"
+        # Undisturbed evaluations keep the tags they had before disturbances existed.
+        if self.push > 0 or self.latency_ms > 0:
+            tag += f"-push{self.push:g}-lat{self.latency_ms:g}"
+        return tag
 
 
 @dataclass(frozen=True)
@@ -53,7 +59,7 @@ class Cell:
                 "config": to_dict(self.config),
                 "seed": self.seed,
                 "labels": [list(x) for x in self.labels],
-                "evals": [asdict(e) for e in self.evals],
+                "evals": [_job_dict(e) for e in self.evals],
             },
             sort_keys=True,
         )
@@ -66,6 +72,16 @@ class Cell:
         if config_hash(config) != data["key"]:
             raise ValueError(f"cell {data['key']}: its config hashes differently here")
         return cls(data["key"], config, data["seed"], tuple(map(tuple, data["labels"])), evals)
+
+
+def _job_dict(job: EvalJob) -> dict[str, Any]:
+    """``asdict(job)`` without undisturbed push and latency: a cell's JSON (in the job
+    queue) stays what it was for every evaluation of before."""
+    out = asdict(job)
+    for key in ("push", "latency_ms"):
+        if out[key] == 0.0:
+            del out[key]
+    return out
 
 
 def variant_config(
@@ -101,7 +117,7 @@ def expand(
     recipe = recipe or p.recipe
     installed = [b for b, ok in available_backends().items() if ok]
     merged: dict[str, dict[str, Any]] = {}
-    for exp_name in experiment_names(name):
+    for exp_name in experiment_names(name, preset_name):
         experiment = EXPERIMENTS[exp_name]
         train_backends = [backend if b == "default" else b for b in experiment.train_backends]
         for train_backend in train_backends:
@@ -118,27 +134,41 @@ def expand(
                     if label not in entry["labels"]:
                         entry["labels"].append(label)
                     for evaluation in experiment.evaluations:
-                        eval_frictions = evaluation.frictions
-                        if frictions and any(f is not None for f in eval_frictions):
-                            eval_frictions = tuple(frictions)
-                        for backend_name in _eval_backends(
-                            evaluation.backends, train_backend, installed
+                        for job in _eval_jobs(
+                            evaluation, p, exp_name, train_backend, installed, frictions
                         ):
-                            for friction in eval_frictions:
-                                for fraction in evaluation.checkpoints:
-                                    job = EvalJob(
-                                        evaluation.name,
-                                        p.clip_set(evaluation.clips, exp_name),
-                                        friction,
-                                        backend_name,
-                                        fraction,
-                                        evaluation.record,
-                                    )
-                                    if job not in entry["evals"]:
-                                        entry["evals"].append(job)
+                            if job not in entry["evals"]:
+                                entry["evals"].append(job)
     return [
         Cell(key, e["config"], e["seed"], tuple(e["labels"]), tuple(e["evals"]))
         for key, e in merged.items()
+    ]
+
+
+def _eval_jobs(
+    evaluation: Evaluation,
+    p: Preset,
+    exp_name: str,
+    train_backend: str,
+    installed: list[str],
+    frictions: tuple[float, ...] | None,
+) -> list[EvalJob]:
+    """The jobs of one evaluation: backends x frictions x pushes x latencies x checkpoints,
+    on the axes the preset's budget replaces, with ``frictions`` (``--frictions``) last."""
+    grid = dict(p.budget(exp_name).grid)
+    eval_frictions = grid.get("frictions", evaluation.frictions)
+    if frictions and any(f is not None for f in eval_frictions):
+        eval_frictions = tuple(frictions)
+    pushes = grid.get("pushes", evaluation.pushes)
+    latencies = grid.get("latencies_ms", evaluation.latencies_ms)
+    clips = p.clip_set(evaluation.clips, exp_name)
+    return [
+        EvalJob(evaluation.name, clips, friction, backend, fraction, evaluation.record, push, lat)
+        for backend in _eval_backends(evaluation.backends, train_backend, installed)
+        for friction in eval_frictions
+        for push in pushes
+        for lat in latencies
+        for fraction in evaluation.checkpoints
     ]
 
 
@@ -168,6 +198,7 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
     done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
     with run.lock():  # two grids (or a grid and a sweep) may share a run
         done["trained"] = train_to_finish(cell.config, run.path, progress=progress)
+        loaded: dict = {}  # checkpoints, policies and clip sets, loaded once per cell
         for job in cell.evals:
             iteration = checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations)
             tag = job.tag(iteration)
@@ -182,6 +213,9 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
                     backend=job.backend,
                     record_first=job.record,
                     tag=tag,
+                    push=job.push,
+                    latency_ms=job.latency_ms,
+                    loaded=loaded,
                 )
             except RealMotionsMissing as exc:
                 # Real motion files are public data kept outside the project: a machine

@@ -19,6 +19,8 @@ from quadmimic.envs.config import require
 from quadmimic.experiments.verdict import Finding
 
 CLIP_ROLES = ("train", "validation", "star", "multi_jump", "real")
+GRID_AXES = ("frictions", "pushes", "latencies_ms")
+"""The :class:`Evaluation` fields a :class:`Budget` may replace."""
 FIXED_CLIP_SETS = {"real": "real"}
 """Roles played by the same clip set under every preset (a preset may still name its own):
 ``real``, the real motion files (:mod:`quadmimic.assets.motions.real`)."""
@@ -61,6 +63,11 @@ class Evaluation:
     """The clip role (:data:`CLIP_ROLES`); the preset says which clip set plays it."""
     frictions: tuple[float | None, ...] = (None,)
     """Ground frictions; None is the training friction."""
+    pushes: tuple[float, ...] = (0.0,)
+    """Push magnitudes (m/s) to evaluate at, with seeded directions and times
+    (:func:`~quadmimic.agents.evaluate.disturbances`); 0 is none."""
+    latencies_ms: tuple[float, ...] = (0.0,)
+    """Action latencies (ms, whole control steps) to evaluate at; 0 is none."""
     backends: tuple[str, ...] = ("train",)
     """``"train"``: the backend the cell trained on; ``"all"``: every installed one."""
     checkpoints: tuple[float, ...] = (1.0,)
@@ -76,6 +83,10 @@ class Evaluation:
             all(0.0 < c <= 1.0 for c in self.checkpoints),
             f"evaluation {self.name}: checkpoints are fractions in (0, 1]",
         )
+        require(
+            all(v >= 0 for v in (*self.pushes, *self.latencies_ms)),
+            f"evaluation {self.name}: pushes and latencies are >= 0",
+        )
 
 
 @dataclass(frozen=True)
@@ -88,10 +99,17 @@ class Budget:
     """Role -> clip set for the roles that differ from the preset's (a mapping is accepted)."""
     overrides: tuple[tuple[str, Any], ...] = ()
     """Dotted config keys on top of the preset's (e.g. a denser checkpoint interval)."""
+    grid: tuple[tuple[str, tuple[float, ...]], ...] = ()
+    """Evaluation axes that differ from the experiment's, by :class:`Evaluation` field
+    (``frictions``, ``pushes``, ``latencies_ms``; a mapping is accepted): a smaller grid at
+    a smaller scale."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "clips", _frozen_items(self.clips))
         object.__setattr__(self, "overrides", _frozen_items(self.overrides))
+        object.__setattr__(self, "grid", _frozen_items(self.grid))
+        bad_axes = [a for a, _ in self.grid if a not in GRID_AXES]
+        require(not bad_axes, f"budget: unknown grid axes {bad_axes} (known: {GRID_AXES})")
         unknown = [r for r, _ in self.clips if r not in CLIP_ROLES]
         require(not unknown, f"budget: unknown clip roles {unknown}")
         require(
@@ -155,6 +173,7 @@ REPORT_SUMMARIES = (
     "sampling",  # failed clips at the last evaluation and the episodic reward per variant
     "generalisation",  # training clips, the "validation" set and the "star" trace
     "cross_backend",  # every "train" evaluation as trained-on x evaluated-on
+    "robustness",  # tracked / survived share over friction x push x latency, per backend
 )
 
 
@@ -201,6 +220,10 @@ class Experiment:
     """How the report presents it."""
     findings: tuple[Finding, ...] = ()
     """The claims it decides, each with its metric, side and rule (the verdict table)."""
+    in_all: tuple[str, ...] | None = None
+    """The presets whose ``bench run all`` includes it (None: every preset); an experiment
+    added after a preset's budget was measured names the presets it fits in, and is run
+    elsewhere by name."""
 
     def __post_init__(self) -> None:
         names = [v.name for v in self.variants]

@@ -28,12 +28,14 @@ from quadmimic.reports.results import (
     load_cells,
     presets_with_results,
 )
+from quadmimic.reports.robustness import robustness_summary
 from quadmimic.reports.tables import format_ci, frame_table, markdown_table
 from quadmimic.reports.verdicts import final_train, verdict_table
 
 RECIPE_NOTES = {
     "paper": "the paper's observation, reward, termination and sampling",
     "tracking": "the suite's recipe for policies that track; README, 'Recipes'",
+    "randomized": "the paper's setup with domain randomisation; envs/randomization.py",
 }
 
 
@@ -222,7 +224,9 @@ def _star_tags(cell: CellResult) -> list[tuple[str, dict]]:
 
     by_friction: dict[float, tuple[str, dict]] = {}
     for item in cell.meta.items():
-        if not item[0].startswith("star-"):
+        # Not the robustness grid's evaluations on this run: disturbed, or on another engine.
+        disturbed = "push" in item[1] or item[1].get("backend", cell.backend) != cell.backend
+        if not item[0].startswith("star-") or disturbed:
             continue
         friction = float(item[1]["friction"])
         if friction not in by_friction or rank(item) > rank(by_friction[friction]):
@@ -385,6 +389,7 @@ SUMMARIES: dict[str, Callable[[Section, Path], str]] = {
     "sampling": _sampling,
     "generalisation": _generalisation,
     "cross_backend": _cross_backend,
+    "robustness": robustness_summary,
 }
 
 

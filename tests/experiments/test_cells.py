@@ -21,7 +21,8 @@ def test_all_trains_each_distinct_config_once_and_merges_evaluations():
     # and ours trained on PyBullet.
     assert len(cells) == 6
     ours = next(c for c in cells if ("diverse", "ours") in c.labels)
-    assert {e for e, _ in ours.labels} == set(EXPERIMENTS)
+    # robustness is not in the nightly `all` (tests/experiments/test_robustness.py).
+    assert {e for e, _ in ours.labels} == set(EXPERIMENTS) - {"robustness"}
     assert {j.evaluation for j in ours.evals} >= {"train", "multi_jump", "star", "validation"}
 
 
@@ -112,7 +113,13 @@ def test_presets_without_budgets_keep_their_cells_and_grid_names():
         "bbcdf035726306b6",
     ]
     for name in ("smoke", "nightly", "paper"):
-        assert PRESETS[name].recipe == "paper" and not PRESETS[name].budgets
+        assert PRESETS[name].recipe == "paper"
+        # smoke's one budget is robustness's smaller evaluation grid, at the preset's budget.
+        budgets = dict(PRESETS[name].budgets)
+        assert set(budgets) <= {"robustness"}
+        for budget in budgets.values():
+            assert budget.iterations == PRESETS[name].iterations
+            assert not budget.clips and not budget.overrides and budget.grid
         assert RunRequest("all", name).recipe == "paper"
     assert grid_name("all", "nightly", 1, "mujoco") == "quadmimic/all/nightly/seeds1/mujoco"
 
