@@ -107,7 +107,6 @@ def test_a_term_draws_after_the_episode_draws_so_episodes_stay_the_same(smoke):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_draws_are_the_same_on_every_backend(smoke, backend):
     keys = {k.removeprefix("task.randomization."): v for k, v in RANDOMIZED.items()}
-    keys.pop("com_offset_range")  # MuJoCo only
     reference = _env(smoke, **keys)
     env = _env(smoke, backend=backend, **keys)
     reference.reset()
@@ -200,8 +199,8 @@ def test_observation_noise_is_on_the_robot_part_only_and_changes_no_physics(smok
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_loaded_state_dict_steps_as_the_uninterrupted_env(smoke, backend):
     keys = {k.removeprefix("task.randomization."): v for k, v in RANDOMIZED.items()}
-    if backend != "mujoco":
-        keys.pop("com_offset_range")
+    if backend == "mujoco":  # the recipe leaves it out: PyBullet cannot move a CoM
+        keys["com_offset_range"] = (-0.03, 0.03)
     keys["push_interval_s"] = 0.1  # pushes due on both sides of the save
     first, second = _actions(3, 12), _actions(3, 12, seed=2)
     env = _env(smoke, backend=backend, **keys)
