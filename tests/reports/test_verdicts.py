@@ -7,7 +7,7 @@ import pytest
 
 from quadmimic.assets.motions.clipsets import load_clip_set
 from quadmimic.envs.motion_library import MotionLibrary
-from quadmimic.experiments.catalog import EXPERIMENTS
+from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names
 from quadmimic.experiments.grid import RunRequest, run
 from quadmimic.reports.report import build_report
 from quadmimic.reports.verdicts import height_error
@@ -46,7 +46,8 @@ def test_the_report_opens_with_one_verdict_per_finding(findings_smoke):
     rows = _verdict_rows(text)
     expected = [f"{e.name}: {f.name}" for e in EXPERIMENTS.values() for f in e.findings]
     assert [row[0] for row in rows] == expected
-    assert {name.split(":")[0] for name in expected} == set(EXPERIMENTS)
+    # Every experiment decides a finding, but robustness (a grid read off its heat maps).
+    assert {name.split(":")[0] for name in expected} == set(EXPERIMENTS) - {"robustness"}
     for row in rows:
         assert len(row) == 7, row
         assert row[6].startswith(VERDICTS), row
@@ -61,7 +62,8 @@ def test_the_report_opens_with_one_verdict_per_finding(findings_smoke):
 
 def test_every_section_follows_with_its_seeds(findings_smoke):
     _, text = findings_smoke
-    assert text.count("2 seed(s) per variant") == len(EXPERIMENTS)
+    # robustness is not in the findings-smoke `all` (tests/experiments/test_robustness.py).
+    assert text.count("2 seed(s) per variant") == len(experiment_names("all", "findings-smoke"))
 
 
 def test_sim2sim_is_a_two_by_two_matrix_over_seeds(findings_smoke):
