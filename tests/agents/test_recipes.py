@@ -56,7 +56,7 @@ def test_every_lever_switches_a_key_of_the_recipe_back_to_the_paper():
 def test_unknown_recipe_is_a_config_error():
     with pytest.raises(ConfigError, match="unknown recipe 'fast'"):
         train_config({"recipe": "fast"})
-    assert set(RECIPES) == {"paper", "tracking"}
+    assert set(RECIPES) == {"paper", "tracking", "randomized"}
 
 
 def test_evaluation_ends_episodes_on_contact_only_whatever_the_recipe(motions):

@@ -121,7 +121,8 @@ def test_bad_findings_are_config_errors():
 
 def test_every_experiment_declares_findings_on_its_own_variants():
     for experiment in EXPERIMENTS.values():
-        assert experiment.findings, experiment.name
+        # robustness decides no finding yet: its grid is read off the heat maps.
+        assert experiment.findings or experiment.name == "robustness", experiment.name
         names = {v.name for v in experiment.variants}
         for finding in experiment.findings:
             assert finding.variant in names and finding.baseline in names | {None}
