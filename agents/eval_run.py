@@ -14,7 +14,7 @@ from pathlib import Path
 
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
 from quadmimic.agents.eval_store import EvalRunResult, clips_to_record, store_evaluation
-from quadmimic.agents.evaluate import ClipEvaluator
+from quadmimic.agents.evaluate import ClipEvaluator, disturbances
 from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory
 from quadmimic.envs.motion_library import MotionLibrary
 
@@ -30,20 +30,43 @@ def evaluate_run(
     record: tuple[str, ...] | list[str] = (),  # clip names or motion types (first clip)
     tag: str | None = None,
     record_first: int = 0,
+    push: float = 0.0,
+    latency_ms: float = 0.0,
+    loaded: dict | None = None,
 ) -> EvalRunResult:
+    """Evaluate a checkpoint and store the tables under ``tag``; ``push`` (m/s) and
+    ``latency_ms`` evaluate under fixed disturbances (:func:`~quadmimic.agents.evaluate.
+    disturbances`; 0: none). ``loaded``: a dict the caller keeps across evaluations of one
+    run, so a grid of them loads each checkpoint, policy and clip set once."""
+    loaded = {} if loaded is None else loaded
     config = run.load_config()
-    ckpt = load_checkpoint(run, checkpoint)
+    if ("checkpoint", checkpoint) not in loaded:
+        ckpt = load_checkpoint(run, checkpoint)
+        loaded[("checkpoint", checkpoint)] = (ckpt, load_policy(ckpt))
+    ckpt, policy = loaded[("checkpoint", checkpoint)]
     clips = clips or config.clips
     backend = backend or config.backend
-    motions = MotionLibrary.from_clip_set(clips)
+    if ("clips", clips) not in loaded:
+        loaded[("clips", clips)] = MotionLibrary.from_clip_set(clips)
+    motions = loaded[("clips", clips)]
     record_ids = clips_to_record(motions, clips, record, record_first)
     if tag is None:
         mu = config.task.sim.friction if friction is None else friction
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-iter{ckpt.iteration}"
+        if push > 0 or latency_ms > 0:
+            tag += f"-push{push:g}-lat{latency_ms:g}"
 
-    evaluator = ClipEvaluator(motions, config.task, config.eval, backend=backend, friction=friction)
+    disturbed = push > 0 or latency_ms > 0
+    evaluator = ClipEvaluator(
+        motions,
+        config.task,
+        config.eval,
+        backend=backend,
+        friction=friction,
+        randomization=disturbances(push, latency_ms) if disturbed else None,
+    )
     try:
-        result = evaluator.run(load_policy(ckpt), record=record_ids)
+        result = evaluator.run(policy, record=record_ids)
     finally:
         evaluator.close()
     meta = {
@@ -51,6 +74,7 @@ def evaluate_run(
         "clips": clips,
         "backend": backend,
         "friction": config.task.sim.friction if friction is None else friction,
+        **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
     }
     return store_evaluation(run, tag, result, meta, motions, record_ids)
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from quadmimic.agents.eval_store import EvalRunResult, clips_to_record, store_evaluation
-from quadmimic.agents.evaluate import ClipEvaluator
+from quadmimic.agents.evaluate import ClipEvaluator, disturbances
 from quadmimic.agents.policy_spec import ExportedPolicy, load_spec
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.envs.motion_library import MotionLibrary
@@ -65,8 +65,12 @@ def evaluate_exported(
     backend: str | None = None,
     record: tuple[str, ...] | list[str] = (),
     tag: str | None = None,
+    push: float = 0.0,
+    latency_ms: float = 0.0,
 ) -> tuple[ExportedPolicy, EvalRunResult]:
-    """Evaluate an exported policy on ``clips`` (default: the ones it was trained on)."""
+    """Evaluate an exported policy on ``clips`` (default: the ones it was trained on), under
+    a fixed ``push`` (m/s) and ``latency_ms`` if given, as :func:`~quadmimic.agents.eval_run.
+    evaluate_run` does."""
     exported = load_spec(policy_path)
     config = exported.config
     policy = OnnxPolicy(exported.policy_path)
@@ -76,8 +80,18 @@ def evaluate_exported(
     motions = MotionLibrary.from_clip_set(clips)
     record_ids = clips_to_record(motions, clips, record)
     iteration = exported.spec.get("run", {}).get("iteration")
-    tag = tag or f"{Path(clips).name}-{backend}-mu{mu:g}-onnx-iter{iteration}"
-    evaluator = ClipEvaluator(motions, config.task, config.eval, backend=backend, friction=friction)
+    disturbed = push > 0 or latency_ms > 0
+    if tag is None:
+        tag = f"{Path(clips).name}-{backend}-mu{mu:g}-onnx-iter{iteration}"
+        tag += f"-push{push:g}-lat{latency_ms:g}" if disturbed else ""
+    evaluator = ClipEvaluator(
+        motions,
+        config.task,
+        config.eval,
+        backend=backend,
+        friction=friction,
+        randomization=disturbances(push, latency_ms) if disturbed else None,
+    )
     try:
         result = evaluator.run(policy, record=record_ids)
     finally:
@@ -88,6 +102,7 @@ def evaluate_exported(
         "clips": clips,
         "backend": backend,
         "friction": mu,
+        **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
     }
     out = RunDirectory(exported.directory)
     return exported, store_evaluation(out, tag, result, meta, motions, record_ids)
