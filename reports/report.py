@@ -225,7 +225,8 @@ def _star_tags(cell: CellResult) -> list[tuple[str, dict]]:
     by_friction: dict[float, tuple[str, dict]] = {}
     for item in cell.meta.items():
         # Not the robustness grid's evaluations on this run: disturbed, or on another engine.
-        disturbed = "push" in item[1] or item[1].get("backend", cell.backend) != cell.backend
+        engine = item[1].get("backend")
+        disturbed = "push" in item[1] or (engine is not None and engine != cell.backend)
         if not item[0].startswith("star-") or disturbed:
             continue
         friction = float(item[1]["friction"])

@@ -67,6 +67,14 @@ def test_star_evaluations_keep_one_per_friction_preferring_explicit_and_latest()
     from quadmimic.reports.report import _star_tags
 
     meta = {
+        # The robustness grid's evaluations of the same run are not the friction sweep's.
+        "star-mujoco-mu0.3-iter300-push0.5-lat0": {
+            "friction": 0.3,
+            "checkpoint": 300,
+            "push": 0.5,
+            "latency_ms": 0.0,
+        },
+        "star-pybullet-mu1.5-iter300": {"friction": 1.5, "checkpoint": 300, "backend": "pybullet"},
         "star-mujoco-mutrain-iter300": {"friction": 0.8, "checkpoint": 300},
         "star-mujoco-mu0.8-iter300": {"friction": 0.8, "checkpoint": 300},
         "star-mujoco-mu1.5-iter60": {"friction": 1.5, "checkpoint": 60},
@@ -74,7 +82,7 @@ def test_star_evaluations_keep_one_per_friction_preferring_explicit_and_latest()
         "star-mujoco-mu0.3-iter300": {"friction": 0.3, "checkpoint": 300},
         "train-mujoco-mutrain-iter300": {"friction": 0.8, "checkpoint": 300},
     }
-    tags = [tag for tag, _ in _star_tags(SimpleNamespace(meta=meta))]
+    tags = [tag for tag, _ in _star_tags(SimpleNamespace(meta=meta, backend="mujoco"))]
     assert tags == [
         "star-mujoco-mu0.3-iter300",
         "star-mujoco-mu0.8-iter300",
