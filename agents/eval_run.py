@@ -13,8 +13,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
-from quadmimic.agents.eval_store import EvalRunResult, clips_to_record, store_evaluation
-from quadmimic.agents.evaluate import ClipEvaluator, disturbances
+from quadmimic.agents.eval_store import (
+    EvalRunResult,
+    clips_to_record,
+    disturbance_suffix,
+    evaluate_policy,
+    store_evaluation,
+)
 from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory
 from quadmimic.envs.motion_library import MotionLibrary
 
@@ -53,22 +58,11 @@ def evaluate_run(
     if tag is None:
         mu = config.task.sim.friction if friction is None else friction
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-iter{ckpt.iteration}"
-        if push > 0 or latency_ms > 0:
-            tag += f"-push{push:g}-lat{latency_ms:g}"
-
-    disturbed = push > 0 or latency_ms > 0
-    evaluator = ClipEvaluator(
-        motions,
-        config.task,
-        config.eval,
-        backend=backend,
-        friction=friction,
-        randomization=disturbances(push, latency_ms) if disturbed else None,
+        tag += disturbance_suffix(push, latency_ms)
+    result = evaluate_policy(
+        policy, config, motions, backend, friction, record_ids, push, latency_ms
     )
-    try:
-        result = evaluator.run(policy, record=record_ids)
-    finally:
-        evaluator.close()
+    disturbed = push > 0 or latency_ms > 0
     meta = {
         "checkpoint": ckpt.iteration,
         "clips": clips,

@@ -13,7 +13,14 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from quadmimic.agents.evaluate import EvaluationResult, summarize_by_type
+from quadmimic.agents.config import TrainConfig
+from quadmimic.agents.evaluate import (
+    ClipEvaluator,
+    EvaluationResult,
+    Policy,
+    disturbances,
+    summarize_by_type,
+)
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.assets.storage import write_atomic
 from quadmimic.envs.motion_library import MotionLibrary
@@ -34,6 +41,39 @@ def clips_to_record(
     first ``first`` clips."""
     ids = [_clip_index(motions, clips, item) for item in record]
     return ids + [i for i in range(min(first, len(motions))) if i not in ids]
+
+
+def disturbance_suffix(push: float, latency_ms: float) -> str:
+    """The tag suffix of an evaluation under fixed disturbances ('' when undisturbed)."""
+    return f"-push{push:g}-lat{latency_ms:g}" if push > 0 or latency_ms > 0 else ""
+
+
+def evaluate_policy(
+    policy: Policy,
+    config: TrainConfig,
+    motions: MotionLibrary,
+    backend: str,
+    friction: float | None,
+    record_ids: list[int],
+    push: float = 0.0,
+    latency_ms: float = 0.0,
+) -> EvaluationResult:
+    """``policy`` on every clip of ``motions`` with ``config``'s task, under a fixed ``push``
+    (m/s) and ``latency_ms`` when either is positive: a checkpoint and an exported file are
+    evaluated by this one function."""
+    disturbed = push > 0 or latency_ms > 0
+    evaluator = ClipEvaluator(
+        motions,
+        config.task,
+        config.eval,
+        backend=backend,
+        friction=friction,
+        randomization=disturbances(push, latency_ms) if disturbed else None,
+    )
+    try:
+        return evaluator.run(policy, record=record_ids)
+    finally:
+        evaluator.close()
 
 
 def store_evaluation(

@@ -12,8 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from quadmimic.agents.eval_store import EvalRunResult, clips_to_record, store_evaluation
-from quadmimic.agents.evaluate import ClipEvaluator, disturbances
+from quadmimic.agents.eval_store import (
+    EvalRunResult,
+    clips_to_record,
+    disturbance_suffix,
+    evaluate_policy,
+    store_evaluation,
+)
 from quadmimic.agents.policy_spec import ExportedPolicy, load_spec
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.envs.motion_library import MotionLibrary
@@ -80,22 +85,13 @@ def evaluate_exported(
     motions = MotionLibrary.from_clip_set(clips)
     record_ids = clips_to_record(motions, clips, record)
     iteration = exported.spec.get("run", {}).get("iteration")
-    disturbed = push > 0 or latency_ms > 0
     if tag is None:
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-onnx-iter{iteration}"
-        tag += f"-push{push:g}-lat{latency_ms:g}" if disturbed else ""
-    evaluator = ClipEvaluator(
-        motions,
-        config.task,
-        config.eval,
-        backend=backend,
-        friction=friction,
-        randomization=disturbances(push, latency_ms) if disturbed else None,
+        tag += disturbance_suffix(push, latency_ms)
+    result = evaluate_policy(
+        policy, config, motions, backend, friction, record_ids, push, latency_ms
     )
-    try:
-        result = evaluator.run(policy, record=record_ids)
-    finally:
-        evaluator.close()
+    disturbed = push > 0 or latency_ms > 0
     meta = {
         "policy": exported.policy_path.name,
         "checkpoint": iteration,
