@@ -18,7 +18,7 @@ from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.observation import ObservationLayout, observation
 from quadmimic.envs.randomizer import Randomizer
 from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformClipSampler
-from quadmimic.envs.state import STATE_SIZE, pack_state, unpack_state
+from quadmimic.envs.state import STATE_SIZE, check_saved_arrays, pack_state, unpack_state
 from quadmimic.envs.task import query_window, reward_terms, robot_features, tracking_errors
 
 
@@ -244,12 +244,7 @@ class BatchedImitationEnv:
             "obs": ((n, self.layout.size), "f"),
             "sim_state": ((n, STATE_SIZE), "f"),
         }
-        for key, (shape, kind) in expected.items():
-            value = np.asarray(state.get(key))
-            if value.shape != shape or value.dtype.kind != kind:
-                raise ValueError(f"env state {key}: expected {kind} {shape}, got {value.shape}")
-            if kind == "f" and not np.isfinite(value).all():
-                raise ValueError(f"env state {key} is not finite")
+        check_saved_arrays(state, expected)
         clip_ids, steps = np.asarray(state["clip_ids"]), np.asarray(state["steps"])
         if np.any((clip_ids < 0) | (clip_ids >= len(self.motions))) or np.any(steps < 0):
             raise ValueError("env state: clip ids or steps out of range")

@@ -14,6 +14,7 @@ import numpy as np
 
 from quadmimic.envs.backends.base import EnvParams, PhysicsBackend
 from quadmimic.envs.randomization import RandomizationConfig
+from quadmimic.envs.state import check_saved_arrays
 
 _NEVER = np.iinfo(np.int64).max
 
@@ -177,12 +178,7 @@ class Randomizer:
             "rand/pushes": ((n,), "i"),
             "rand/push_speed": ((n,), "f"),
         }
-        for key, (shape, kind) in expected.items():
-            value = np.asarray(state.get(key))
-            if value.shape != shape or value.dtype.kind != kind:
-                raise ValueError(f"env state {key}: expected {kind} {shape}, got {value.shape}")
-            if kind == "f" and not np.isfinite(value).all():
-                raise ValueError(f"env state {key} is not finite")
+        check_saved_arrays(state, expected)
         lo, hi = self.latency_bounds
         latency = np.asarray(state["rand/latency_steps"])
         if np.any((latency < lo) | (latency > hi)):

@@ -82,3 +82,17 @@ def pack_state(state: SimState) -> np.ndarray:
 def unpack_state(rows: np.ndarray) -> SimState:
     """A SimState with copies of the fields of (N, STATE_SIZE) rows."""
     return SimState(*(rows[:, STATE_SLICES[name]].copy() for name, _ in STATE_FIELDS))
+
+
+def check_saved_arrays(
+    state: dict[str, np.ndarray], expected: dict[str, tuple[tuple[int, ...], str]]
+) -> None:
+    """``ValueError`` unless each ``state[key]`` has the shape and dtype kind of
+    ``expected[key]`` (and, for floats, is finite): what a checkpoint's env state must pass
+    before any of it is loaded."""
+    for key, (shape, kind) in expected.items():
+        value = np.asarray(state.get(key))
+        if value.shape != shape or value.dtype.kind != kind:
+            raise ValueError(f"env state {key}: expected {kind} {shape}, got {value.shape}")
+        if kind == "f" and not np.isfinite(value).all():
+            raise ValueError(f"env state {key} is not finite")
