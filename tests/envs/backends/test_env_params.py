@@ -8,25 +8,13 @@ import pytest
 
 from quadmimic.assets.robot.a1 import NOMINAL_POSE, TRUNK_LINK
 from quadmimic.assets.robot.kinematics import standing_height
-from quadmimic.envs.backends import BackendParams, create_backend
+from quadmimic.envs.backends import create_backend
 from quadmimic.envs.backends.base import EnvParams
 from quadmimic.envs.state import SimState
 from tests.conftest import BACKENDS
+from tests.envs.backends.backend_params import backend_params
 
 pytestmark = pytest.mark.parametrize("backend", BACKENDS)
-
-
-def _params(**changes) -> BackendParams:
-    base = dict(
-        timestep=0.002,
-        substeps=10,
-        friction=0.8,
-        kp=50.0,
-        kd=2.0,
-        contact_timeconst=0.005,
-        num_threads=1,
-    )
-    return BackendParams(**{**base, **changes})
 
 
 def _sliding(n: int, speed: float = 1.5) -> SimState:
@@ -57,7 +45,10 @@ def _with(n: int, env: int, **values) -> EnvParams:
 
 
 def test_the_nominal_row_changes_nothing(backend):
-    plain, nominal = create_backend(backend, 2, _params()), create_backend(backend, 2, _params())
+    plain, nominal = (
+        create_backend(backend, 2, backend_params()),
+        create_backend(backend, 2, backend_params()),
+    )
     nominal.set_env_params(np.arange(2), EnvParams.nominal(2, 0.8))
     a, b = _run(plain, _sliding(2)), _run(nominal, _sliding(2))
     for name in ("base_pos", "base_lin_vel", "joint_pos", "joint_vel"):
@@ -67,9 +58,9 @@ def test_the_nominal_row_changes_nothing(backend):
 
 
 def test_a_friction_draw_changes_sliding_as_that_ground_friction_would(backend):
-    drawn = create_backend(backend, 2, _params())
+    drawn = create_backend(backend, 2, backend_params())
     drawn.set_env_params(np.array([1]), _with(1, 0, friction=0.2))
-    low = create_backend(backend, 1, _params(friction=0.2))
+    low = create_backend(backend, 1, backend_params(friction=0.2))
     state = _run(drawn, _sliding(2))
     slid = state.base_pos[:, 1]
     assert slid[1] > slid[0] + 0.02  # the slippery env slides farther
@@ -88,7 +79,7 @@ def _trunk_mass(backend, env: int) -> float:
 
 
 def test_a_trunk_mass_draw_changes_that_robots_mass_only(backend):
-    sim = create_backend(backend, 2, _params())
+    sim = create_backend(backend, 2, backend_params())
     nominal = _trunk_mass(sim, 0)
     sim.set_env_params(np.array([1]), _with(1, 0, added_mass=0.75))
     assert _trunk_mass(sim, 1) == pytest.approx(nominal + 0.75, abs=1e-12)
@@ -102,9 +93,9 @@ def test_a_trunk_mass_draw_changes_that_robots_mass_only(backend):
 
 
 def test_gain_scales_are_those_gains(backend):
-    scaled = create_backend(backend, 1, _params())
+    scaled = create_backend(backend, 1, backend_params())
     scaled.set_env_params(np.array([0]), _with(1, 0, kp_scale=1.5, kd_scale=0.5))
-    stiff = create_backend(backend, 1, _params(kp=75.0, kd=1.0))
+    stiff = create_backend(backend, 1, backend_params(kp=75.0, kd=1.0))
     a, b = _run(scaled, _sliding(1)), _run(stiff, _sliding(1))
     np.testing.assert_allclose(a.joint_pos, b.joint_pos, rtol=0, atol=1e-12)
     scaled.close()
@@ -112,9 +103,9 @@ def test_gain_scales_are_those_gains(backend):
 
 
 def test_motor_strength_scales_gains_and_torque_limit(backend):
-    weak = create_backend(backend, 1, _params())
+    weak = create_backend(backend, 1, backend_params())
     weak.set_env_params(np.array([0]), _with(1, 0, motor_strength=0.5, kp_scale=2.0, kd_scale=2.0))
-    plain = create_backend(backend, 1, _params())
+    plain = create_backend(backend, 1, backend_params())
     a, b = _run(weak, _sliding(1, 0.0), 25), _run(plain, _sliding(1, 0.0), 25)
     # Same PD law (0.5 x 2 x kp), half the effort limit: no difference while unsaturated, so
     # only the limit is checked here.
@@ -131,7 +122,7 @@ def test_motor_strength_scales_gains_and_torque_limit(backend):
 
 
 def test_com_offset_moves_the_mujoco_trunk_and_pybullet_refuses_it(backend):
-    sim = create_backend(backend, 1, _params())
+    sim = create_backend(backend, 1, backend_params())
     params = _with(1, 0, com_offset=[0.02, 0.0, -0.01])
     if backend == "mujoco":
         sim.set_env_params(np.array([0]), params)

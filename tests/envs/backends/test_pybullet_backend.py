@@ -15,28 +15,16 @@ from quadmimic.assets.robot.a1 import FOOT_LINKS, JOINT_NAMES, NOMINAL_POSE
 from quadmimic.assets.robot.kinematics import forward_kinematics, standing_height
 from quadmimic.assets.robot.model import load_robot
 from quadmimic.assets.robot.rotations import quat_from_axis_angle, quat_multiply, quat_normalize
-from quadmimic.envs.backends import BackendParams, backend_import_status, create_backend
+from quadmimic.envs.backends import backend_import_status, create_backend
 from quadmimic.envs.state import SimState, pack_state
 
 p = pytest.importorskip("pybullet")
 from quadmimic.envs.backends.pybullet_backend import PybulletWorld  # noqa: E402  (pybullet)
 from quadmimic.envs.backends.pybullet_model import slot_origin  # noqa: E402
 from quadmimic.envs.backends.pybullet_workers import WorkerError  # noqa: E402
+from tests.envs.backends.backend_params import backend_params  # noqa: E402
 
 ROBOT = load_robot()
-
-
-def _params(**changes) -> BackendParams:
-    base = dict(
-        timestep=0.002,
-        substeps=10,
-        friction=0.8,
-        kp=50.0,
-        kd=2.0,
-        contact_timeconst=0.005,
-        num_threads=1,
-    )
-    return BackendParams(**{**base, **changes})
 
 
 def _random_state(n: int, seed: int = 0, height: float = 1.0) -> SimState:
@@ -65,7 +53,7 @@ def _standing(n: int) -> SimState:
 
 @pytest.fixture
 def world():
-    w = PybulletWorld(_params(), np.arange(3))
+    w = PybulletWorld(backend_params(), np.arange(3))
     yield w
     w.close()
 
@@ -85,7 +73,7 @@ def test_backend_is_registered_and_imports():
 
 
 def test_state_round_trip_is_exact():
-    backend = create_backend("pybullet", 5, _params())
+    backend = create_backend("pybullet", 5, backend_params())
     state = _random_state(5)
     backend.set_state(np.arange(5), state)
     back = backend.get_state()
@@ -229,7 +217,7 @@ def _mujoco_body(world: PybulletWorld, link: int) -> str:
 
 def test_joint_speed_is_not_clamped():
     """PyBullet clamps joint speeds at 100 rad/s by default; MuJoCo does not."""
-    world = PybulletWorld(_params(substeps=1), np.arange(1))
+    world = PybulletWorld(backend_params(substeps=1), np.arange(1))
     state = _standing(1)
     state.base_pos[:, 2] = 1.0
     state.joint_vel[0, 0] = 300.0  # FR hip, 0.6 rad of its 0.8 rad range in one substep
@@ -241,8 +229,8 @@ def test_joint_speed_is_not_clamped():
 
 
 def test_divergence_parks_the_env_and_a_rebuilt_robot_behaves_like_a_new_one():
-    backend = create_backend("pybullet", 2, _params())
-    fresh = create_backend("pybullet", 2, _params())
+    backend = create_backend("pybullet", 2, backend_params())
+    fresh = create_backend("pybullet", 2, backend_params())
     state = _standing(2)
     wild = _standing(2)
     wild.joint_vel[0] = 1e9  # caught before PyBullet integrates it
@@ -274,7 +262,7 @@ def test_divergence_parks_the_env_and_a_rebuilt_robot_behaves_like_a_new_one():
 
 
 def _trot_rollout(motions, num_envs: int, num_threads: int, steps: int = 25) -> np.ndarray:
-    backend = create_backend("pybullet", num_envs, _params(num_threads=num_threads))
+    backend = create_backend("pybullet", num_envs, backend_params(num_threads=num_threads))
     clips = np.ones(num_envs, dtype=np.int64)
     times = 0.13 * np.arange(num_envs)
     backend.set_state(np.arange(num_envs), motions.query(clips, times).sim_state())
@@ -316,7 +304,7 @@ def _wait_gone(pids, timeout: float = 10.0) -> bool:
 def test_workers_start_per_shard_and_close_joins_them():
     if (os.cpu_count() or 1) < 2:
         pytest.skip("one core: the backend runs in-process")
-    backend = create_backend("pybullet", 5, _params(num_threads=2))
+    backend = create_backend("pybullet", 5, backend_params(num_threads=2))
     assert backend.num_workers == 2 and backend._pool.bounds == [(0, 3), (3, 5)]
     pids = backend._pool.pids
     assert os.getpid() not in pids and all(_alive(pid) for pid in pids)
