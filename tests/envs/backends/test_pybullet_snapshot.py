@@ -9,7 +9,8 @@ import pytest
 from quadmimic.assets.robot.a1 import NOMINAL_POSE
 from quadmimic.envs.backends import create_backend, pybullet_snapshot
 from quadmimic.envs.state import pack_state
-from tests.envs.backends.test_pybullet_backend import _params, _standing
+from tests.envs.backends.backend_params import backend_params
+from tests.envs.backends.test_pybullet_backend import _standing
 
 pytest.importorskip("pybullet")
 
@@ -22,7 +23,7 @@ def _targets(steps: int) -> list[np.ndarray]:
 
 
 def _backend(threads: int):
-    backend = create_backend("pybullet", NUM_ENVS, _params(num_threads=threads))
+    backend = create_backend("pybullet", NUM_ENVS, backend_params(num_threads=threads))
     backend.set_state(np.arange(NUM_ENVS), _standing(NUM_ENVS))
     return backend
 
