@@ -287,8 +287,9 @@ def restore_training(
     return model
 
 
-def load_policy(checkpoint: Checkpoint):
-    """The deterministic policy of a checkpoint: obs (N, D) → actions (N, 12)."""
+def load_policy(checkpoint: Checkpoint, precision: str = "float32"):
+    """The deterministic policy of a checkpoint: obs (N, D) → actions (N, 12), computed in
+    ``precision`` (:func:`quadmimic.agents.ppo.deterministic_policy`)."""
     checkpoint = _loaded(checkpoint)
     policy = _policy_from(
         checkpoint.config, checkpoint.policy, checkpoint.optimizer, checkpoint.path / "model.zip"
@@ -308,7 +309,7 @@ def load_policy(checkpoint: Checkpoint):
             "without them"
         )
     model = types.SimpleNamespace(policy=policy, action_space=policy.action_space)
-    return deterministic_policy(model, mean, var)
+    return deterministic_policy(model, mean, var, precision=precision)
 
 
 # -- reading -------------------------------------------------------------------------------

@@ -118,6 +118,11 @@ class PPOConfig:
         )
 
 
+POLICY_PRECISIONS = ("float32", "float64")
+"""What a deterministic policy computes in: float32 as it trains, or float64, which an exported
+float64 graph reproduces bit for bit (``bench eval --precision``, ``bench export --precision``)."""
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     """Full-set evaluation during training and the ``tracked`` thresholds.
@@ -286,6 +291,7 @@ def load_config_text(text: str) -> TrainConfig:
 
 
 __all__ = [
+    "POLICY_PRECISIONS",
     "EvalConfig",
     "PPOConfig",
     "SamplerConfig",

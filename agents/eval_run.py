@@ -38,17 +38,21 @@ def evaluate_run(
     push: float = 0.0,
     latency_ms: float = 0.0,
     loaded: dict | None = None,
+    precision: str = "float32",
 ) -> EvalRunResult:
     """Evaluate a checkpoint and store the tables under ``tag``; ``push`` (m/s) and
     ``latency_ms`` evaluate under fixed disturbances (:func:`~quadmimic.agents.evaluate.
-    disturbances`; 0: none). ``loaded``: a dict the caller keeps across evaluations of one
-    run, so a grid of them loads each checkpoint, policy and clip set once."""
+    disturbances`; 0: none). ``precision``: what the policy computes in (``"float64"``: as
+    an export made with ``--precision float64`` does, bit for bit). ``loaded``: a dict the
+    caller keeps across evaluations of one run, so a grid of them loads each checkpoint,
+    policy and clip set once."""
     loaded = {} if loaded is None else loaded
     config = run.load_config()
-    if ("checkpoint", checkpoint) not in loaded:
+    key = ("checkpoint", checkpoint, precision)
+    if key not in loaded:
         ckpt = load_checkpoint(run, checkpoint)
-        loaded[("checkpoint", checkpoint)] = (ckpt, load_policy(ckpt))
-    ckpt, policy = loaded[("checkpoint", checkpoint)]
+        loaded[key] = (ckpt, load_policy(ckpt, precision))
+    ckpt, policy = loaded[key]
     clips = clips or config.clips
     backend = backend or config.backend
     if ("clips", clips) not in loaded:
@@ -58,7 +62,7 @@ def evaluate_run(
     if tag is None:
         mu = config.task.sim.friction if friction is None else friction
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-iter{ckpt.iteration}"
-        tag += disturbance_suffix(push, latency_ms)
+        tag += disturbance_suffix(push, latency_ms, precision)
     result = evaluate_policy(
         policy, config, motions, backend, friction, record_ids, push, latency_ms
     )
@@ -69,6 +73,7 @@ def evaluate_run(
         "backend": backend,
         "friction": config.task.sim.friction if friction is None else friction,
         **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
+        **({"precision": precision} if precision != "float32" else {}),
     }
     return store_evaluation(run, tag, result, meta, motions, record_ids)
 

@@ -43,9 +43,11 @@ def clips_to_record(
     return ids + [i for i in range(min(first, len(motions))) if i not in ids]
 
 
-def disturbance_suffix(push: float, latency_ms: float) -> str:
-    """The tag suffix of an evaluation under fixed disturbances ('' when undisturbed)."""
-    return f"-push{push:g}-lat{latency_ms:g}" if push > 0 or latency_ms > 0 else ""
+def disturbance_suffix(push: float, latency_ms: float, precision: str = "float32") -> str:
+    """The tag suffix of an evaluation under fixed disturbances and of a float64 policy ('' for
+    an undisturbed float32 one, the default)."""
+    suffix = f"-push{push:g}-lat{latency_ms:g}" if push > 0 or latency_ms > 0 else ""
+    return suffix + ("-f64" if precision == "float64" else "")
 
 
 def evaluate_policy(

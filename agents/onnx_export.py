@@ -8,7 +8,13 @@ the same as the torch policy's, step by step (below), with no exporter version i
 deterministic (mean) action, already clipped to the action bounds. The observation
 normalisation is folded in, computed as :func:`quadmimic.agents.ppo.deterministic_policy`
 computes it: ``obs - mean`` in float32, divided by ``sqrt(var + 1e-8)`` and clipped to ±10
-in float64, then cast to float32; so only the matrix products round differently from torch.
+in float64, then cast to float32; so only the matrix products round differently from torch,
+in float32's last bits, which a rollout carries into the errors' ninth decimal.
+
+``precision="float64"`` computes the whole graph in float64 (weights upcast exactly) and
+rounds the action to float32, as ``deterministic_policy(precision="float64")`` does: two
+float64 implementations of the products differ some 1e-16, far below float32's last bit, so
+the rounded actions, and an evaluation of the file, are the checkpoint's bit for bit.
 
 ``policy.json`` (:mod:`quadmimic.agents.policy_spec`): everything else the robot side does
 with the action (offsets from the nominal pose, the moving average, joint bounds, PD gains,
@@ -25,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from quadmimic.agents.checkpoint import CheckpointError, load_checkpoint
-from quadmimic.agents.config import config_hash
+from quadmimic.agents.config import POLICY_PRECISIONS, config_hash
 from quadmimic.agents.policy_spec import OPSET, POLICY_FILE, SPEC_FILE, policy_spec
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.assets.storage import write_atomic
@@ -100,19 +106,46 @@ def policy_weights(checkpoint) -> PolicyWeights:
     )
 
 
-def build_graph(weights: PolicyWeights, observation_size: int):
-    """The ONNX model (``onnx.ModelProto``) of ``weights``, checked by ``onnx.checker``."""
+def build_graph(weights: PolicyWeights, observation_size: int, precision: str = "float32"):
+    """The ONNX model (``onnx.ModelProto``) of ``weights`` computed in ``precision``, checked
+    by ``onnx.checker``."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
+    if precision not in POLICY_PRECISIONS:
+        raise ValueError(f"precision {precision!r}: one of {POLICY_PRECISIONS}")
+    double = precision == "float64"
     inits, nodes = [], []
 
     def const(name: str, value: np.ndarray) -> str:
         inits.append(numpy_helper.from_array(np.ascontiguousarray(value), name))
         return name
 
+    def weight(value: np.ndarray) -> np.ndarray:
+        return value.astype(np.float64) if double else value
+
     x = "obs"
-    if weights.obs_mean is not None:
+    if double:
+        nodes.append(helper.make_node("Cast", [x], ["obs64"], to=TensorProto.DOUBLE))
+        x = "obs64"
+    if weights.obs_mean is not None and double:
+        std = np.sqrt(weights.obs_var + NORM_EPSILON)
+        clip = weights.clip_obs
+        nodes += [
+            helper.make_node("Sub", [x, const("obs_mean", weight(weights.obs_mean))], ["c64"]),
+            helper.make_node("Div", ["c64", const("obs_std", std)], ["scaled64"]),
+            helper.make_node(
+                "Clip",
+                [
+                    "scaled64",
+                    const("clip_low", np.array(-clip)),
+                    const("clip_high", np.array(clip)),
+                ],
+                ["normalised"],
+            ),
+        ]
+        x = "normalised"
+    elif weights.obs_mean is not None:
         std = np.sqrt(weights.obs_var + NORM_EPSILON)
         clip = weights.clip_obs
         nodes += [
@@ -131,17 +164,17 @@ def build_graph(weights: PolicyWeights, observation_size: int):
             helper.make_node("Cast", ["clipped64"], ["normalised"], to=TensorProto.FLOAT),
         ]
         x = "normalised"
-    op = ONNX_ACTIVATIONS[weights.activation]
-    attributes = ACTIVATION_ATTRIBUTES.get(weights.activation, {})
     for i, (w, b) in enumerate(weights.layers):
         out = f"linear{i}"
-        nodes.append(
-            helper.make_node("Gemm", [x, const(f"w{i}", w), const(f"b{i}", b)], [out], transB=1)
-        )
+        w_name, b_name = const(f"w{i}", weight(w)), const(f"b{i}", weight(b))
+        nodes.append(helper.make_node("Gemm", [x, w_name, b_name], [out], transB=1))
         x = out
         if i < len(weights.layers) - 1:
-            nodes.append(helper.make_node(op, [x], [f"hidden{i}"], **attributes))
+            nodes += _activation(weights.activation, x, f"hidden{i}", double, const)
             x = f"hidden{i}"
+    if double:
+        nodes.append(helper.make_node("Cast", [x], ["mean32"], to=TensorProto.FLOAT))
+        x = "mean32"
     bounds = [const("action_low", weights.action_low), const("action_high", weights.action_high)]
     # Clip's min/max are scalars in ONNX: per-joint bounds are Max then Min.
     nodes += [
@@ -164,8 +197,40 @@ def build_graph(weights: PolicyWeights, observation_size: int):
     return model
 
 
-def export_run(run: RunDirectory, out_dir: Path, checkpoint: int | None = None) -> ExportResult:
-    """Write ``policy.onnx`` and ``policy.json`` of ``run``'s checkpoint into ``out_dir``."""
+def _activation(name: str, x: str, out: str, double: bool, const) -> list:
+    """The nodes of activation ``name`` from ``x`` to ``out``.
+
+    In float64 the activations with a parameter are written out with it as a float64
+    constant, as torch applies it: an ONNX attribute is float32 (LeakyRelu's 0.01 would be
+    0.00999999977), and onnxruntime has no float64 Elu.
+    """
+    from onnx import helper
+
+    attributes = ACTIVATION_ATTRIBUTES.get(name, {})
+    if not (double and attributes):
+        return [helper.make_node(ONNX_ACTIVATIONS[name], [x], [out], **attributes)]
+    alpha = const(f"{out}_alpha", np.array(attributes["alpha"], dtype=np.float64))
+    zero = const(f"{out}_zero", np.array(0.0))
+    nodes = [helper.make_node("Greater", [x, zero], [f"{out}_positive"])]
+    if name == "elu":  # x > 0 ? x : alpha (exp(x) - 1)
+        nodes += [
+            helper.make_node("Exp", [x], [f"{out}_exp"]),
+            helper.make_node(
+                "Sub", [f"{out}_exp", const(f"{out}_one", np.array(1.0))], [f"{out}_em1"]
+            ),
+            helper.make_node("Mul", [f"{out}_em1", alpha], [f"{out}_negative"]),
+        ]
+    else:  # leaky_relu: x > 0 ? x : alpha x
+        nodes.append(helper.make_node("Mul", [x, alpha], [f"{out}_negative"]))
+    nodes.append(helper.make_node("Where", [f"{out}_positive", x, f"{out}_negative"], [out]))
+    return nodes
+
+
+def export_run(
+    run: RunDirectory, out_dir: Path, checkpoint: int | None = None, precision: str = "float32"
+) -> ExportResult:
+    """Write ``policy.onnx`` and ``policy.json`` of ``run``'s checkpoint into ``out_dir``, the
+    graph computing in ``precision`` (float32 as trained, or float64: exact, see above)."""
     try:
         import onnx  # noqa: F401
     except ImportError as exc:
@@ -174,13 +239,14 @@ def export_run(run: RunDirectory, out_dir: Path, checkpoint: int | None = None) 
     config = ckpt.config
     weights = policy_weights(ckpt)
     size = weights.layers[0][0].shape[1]
-    model_bytes = build_graph(weights, size).SerializeToString()
+    model_bytes = build_graph(weights, size, precision).SerializeToString()
     out_dir = Path(out_dir)
     policy_path = write_atomic(out_dir / POLICY_FILE, model_bytes)
     spec = policy_spec(
         config,
         onnx_sha256=hashlib.sha256(model_bytes).hexdigest(),
         normalised=weights.obs_mean is not None,
+        precision=precision,
         run={
             "path": str(run.path.resolve()),
             "config_hash": config_hash(config),

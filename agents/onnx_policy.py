@@ -87,7 +87,7 @@ def evaluate_exported(
     iteration = exported.spec.get("run", {}).get("iteration")
     if tag is None:
         tag = f"{Path(clips).name}-{backend}-mu{mu:g}-onnx-iter{iteration}"
-        tag += disturbance_suffix(push, latency_ms)
+        tag += disturbance_suffix(push, latency_ms, exported.precision)
     result = evaluate_policy(
         policy, config, motions, backend, friction, record_ids, push, latency_ms
     )
@@ -99,6 +99,7 @@ def evaluate_exported(
         "backend": backend,
         "friction": mu,
         **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
+        **({"precision": exported.precision} if exported.precision != "float32" else {}),
     }
     out = RunDirectory(exported.directory)
     return exported, store_evaluation(out, tag, result, meta, motions, record_ids)

@@ -4,7 +4,7 @@ Written by :mod:`quadmimic.agents.onnx_export`, read back by :func:`load_spec` (
 ``bench eval --policy`` uses to rebuild the task the policy was trained on). Its sections:
 
 - ``onnx``: the file, its SHA-256 (a spec never runs beside another policy file), the opset,
-  the input and output names and shapes.
+  the input and output names and shapes, the precision the graph computes in.
 - ``observation``: size, every named slice (``[start, stop)``), the frame, the reference
   offsets (s) the window samples, and that normalisation is folded into the graph.
 - ``action``: how the network's output becomes a PD target: ``clip(nominal_pose +
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from quadmimic.agents.config import TrainConfig, load_config_text
+from quadmimic.agents.config import POLICY_PRECISIONS, TrainConfig, load_config_text
 from quadmimic.agents.run_dir import RunError
 from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, NOMINAL_POSE
 from quadmimic.assets.robot.model import load_robot
@@ -55,7 +55,12 @@ def action_bounds(config: TrainConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def policy_spec(
-    config: TrainConfig, *, onnx_sha256: str, normalised: bool, run: dict[str, Any]
+    config: TrainConfig,
+    *,
+    onnx_sha256: str,
+    normalised: bool,
+    run: dict[str, Any],
+    precision: str = "float32",
 ) -> dict[str, Any]:
     """The ``policy.json`` of an export of ``config``'s run."""
     task, sim = config.task, config.task.sim
@@ -71,6 +76,7 @@ def policy_spec(
             "input": {"name": "obs", "shape": ["batch", layout.size], "dtype": "float32"},
             "output": {"name": "action", "shape": ["batch", 12], "dtype": "float32"},
             "deterministic": True,
+            "precision": precision,
         },
         "observation": {
             "size": layout.size,
@@ -122,6 +128,11 @@ class ExportedPolicy:
     def directory(self) -> Path:
         return self.policy_path.parent
 
+    @property
+    def precision(self) -> str:
+        """What the graph computes in (specs that predate the field are float32)."""
+        return self.spec["onnx"].get("precision", "float32")
+
 
 def load_spec(policy_path: Path | str) -> ExportedPolicy:
     """Read and check the ``policy.json`` beside ``policy_path``; ``RunError`` naming the file
@@ -152,6 +163,8 @@ def load_spec(policy_path: Path | str) -> ExportedPolicy:
         config = load_config_text(json.dumps(spec.get("train_config")))
     except ConfigError as exc:
         raise RunError(f"{spec_path}: train_config: {exc}") from None
+    if spec["onnx"].get("precision", "float32") not in POLICY_PRECISIONS:
+        raise RunError(f"{spec_path}: onnx.precision must be one of {POLICY_PRECISIONS}")
     size = ObservationLayout(config.task.reference_offsets).size
     if spec.get("observation", {}).get("size") != size:
         raise RunError(f"{spec_path}: observation size does not match its train_config")

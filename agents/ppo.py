@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Mapping
 
 import numpy as np
@@ -9,7 +10,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
-from quadmimic.agents.config import PPOConfig, TrainConfig
+from quadmimic.agents.config import POLICY_PRECISIONS, PPOConfig, TrainConfig
 
 ACTIVATIONS: dict[str, type[torch.nn.Module]] = {
     "leaky_relu": torch.nn.LeakyReLU,
@@ -107,21 +108,44 @@ def build_ppo(config: TrainConfig, venv: VecEnv) -> PPO:
 
 
 def deterministic_policy(
-    model: PPO, obs_mean: np.ndarray | None, obs_var: np.ndarray | None, clip_obs: float = 10.0
+    model: PPO,
+    obs_mean: np.ndarray | None,
+    obs_var: np.ndarray | None,
+    clip_obs: float = 10.0,
+    precision: str = "float32",
 ) -> Callable[[np.ndarray], np.ndarray]:
     """obs (N, D) → actions (N, 12): the policy's mean action, with the training-time
-    observation normalisation frozen."""
+    observation normalisation frozen.
+
+    ``precision`` ``"float32"`` is how the policy trains and the evaluations during training
+    run. ``"float64"`` runs a double copy of the network and rounds the action to float32:
+    two float64 implementations of the same products differ far below float32's last bit, so
+    this is the arithmetic an exported float64 graph reproduces exactly
+    (:mod:`quadmimic.agents.onnx_export`).
+    """
+    if precision not in POLICY_PRECISIONS:
+        raise ValueError(f"precision {precision!r}: one of {POLICY_PRECISIONS}")
     policy = model.policy
     policy.set_training_mode(False)
+    double = precision == "float64"
+    if double:
+        policy = copy.deepcopy(policy).double()
+    dtype = torch.float64 if double else torch.float32
+    low, high = model.action_space.low, model.action_space.high
 
     def act(obs: np.ndarray) -> np.ndarray:
         x = obs.astype(np.float32)
         if obs_mean is not None:
-            x = np.clip((x - obs_mean) / np.sqrt(obs_var + 1e-8), -clip_obs, clip_obs)
+            centred = x.astype(np.float64) - obs_mean if double else x - obs_mean
+            x = np.clip(centred / np.sqrt(obs_var + 1e-8), -clip_obs, clip_obs)
         with torch.no_grad():
-            actions = policy._predict(torch.as_tensor(x, dtype=torch.float32), deterministic=True)
-        low, high = model.action_space.low, model.action_space.high
-        return np.clip(actions.numpy().astype(np.float64), low, high)
+            x = torch.as_tensor(x, dtype=dtype)
+            if double:  # SB3's _predict casts observations to float32; its mode is the mean
+                latent = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(x))
+                actions = policy.action_net(latent).numpy().astype(np.float32)
+            else:
+                actions = policy._predict(x, deterministic=True).numpy()
+        return np.clip(actions.astype(np.float64), low, high)
 
     return act
 

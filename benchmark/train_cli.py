@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from quadmimic.agents.config import POLICY_PRECISIONS
 from quadmimic.agents.run_dir import RunError
 
 USER_ERRORS = (RunError,)
@@ -91,8 +92,11 @@ def _eval(args: argparse.Namespace) -> int:
     if (args.run is None) == (args.policy is None):
         raise RunError("bench eval takes a RUN or --policy FILE.onnx (one of them)")
     if args.policy is not None:
-        if args.checkpoint is not None:
-            raise RunError("--checkpoint is for a RUN: an exported policy is one checkpoint")
+        if args.checkpoint is not None or args.precision is not None:
+            raise RunError(
+                "--checkpoint and --precision are for a RUN: an exported policy is one "
+                "checkpoint, computing in the precision it was exported with"
+            )
         # The exported file alone: onnxruntime, no torch or SB3 imported on this path.
         from quadmimic.agents.onnx_policy import evaluate_exported
         from quadmimic.agents.run_dir import RunDirectory
@@ -120,6 +124,7 @@ def _eval(args: argparse.Namespace) -> int:
             record=tuple(args.record or ()),
             push=args.push,
             latency_ms=args.latency_ms,
+            precision=args.precision or "float32",
         )
     recordings = write_recordings(where, result.rollouts)
     if args.json:
@@ -208,6 +213,12 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
         "--latency-ms", type=float, default=0.0, help="action latency, whole control steps"
     )
     ev.add_argument("--checkpoint", type=int, help="iteration (default: the latest)")
+    ev.add_argument(
+        "--precision",
+        choices=POLICY_PRECISIONS,
+        help="what the policy computes in: float32 as trained (default), or float64, as an "
+        "export with --precision float64 does bit for bit",
+    )
     ev.add_argument("--record", nargs="*", metavar="CLIP", help="clip names to record (Rerun)")
     ev.add_argument("--json", action="store_true")
     ev.set_defaults(func=_eval)

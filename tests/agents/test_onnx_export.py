@@ -15,7 +15,7 @@ import pytest
 
 from quadmimic.agents.checkpoint import load_checkpoint, load_policy
 from quadmimic.agents.eval_run import evaluate_run
-from quadmimic.agents.onnx_export import export_run
+from quadmimic.agents.onnx_export import ONNX_ACTIVATIONS, PolicyWeights, build_graph, export_run
 from quadmimic.agents.onnx_policy import OnnxPolicy, evaluate_exported
 from quadmimic.agents.policy_spec import load_spec
 from quadmimic.agents.run_dir import RunDirectory, RunError
@@ -117,6 +117,73 @@ def test_the_exported_file_reproduces_the_checkpoint_evaluation(exported, backen
     pd.testing.assert_frame_equal(from_onnx.per_clip, from_checkpoint, rtol=1e-6, atol=1e-7)
 
 
+@pytest.fixture(scope="module")
+def exported64(exported, tmp_path_factory) -> Path:
+    run, _ = exported
+    return export_run(run, tmp_path_factory.mktemp("export64"), precision="float64").policy
+
+
+def test_float64_actions_are_the_checkpoints_bit_for_bit(exported, exported64):
+    run, _ = exported
+    obs = recorded_observations(run)
+    obs = np.concatenate([obs, obs[:16] * 50.0]).astype(np.float32)
+    torch64 = load_policy(load_checkpoint(run), precision="float64")(obs)
+    np.testing.assert_array_equal(OnnxPolicy(exported64)(obs), torch64)
+    # Not the float32 policy's actions under another name: the two precisions do differ.
+    assert not np.array_equal(torch64, load_policy(load_checkpoint(run))(obs))
+    assert load_spec(exported64).precision == "float64"
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_float64_export_reproduces_the_checkpoint_evaluation_exactly(
+    exported, exported64, backend
+):
+    run, _ = exported
+    torch64 = evaluate_run(run, backend=backend, precision="float64")
+    _, onnx64 = evaluate_exported(exported64, backend=backend)
+    assert torch64.tag.endswith("-f64") and "-onnx-" in onnx64.tag
+    pd.testing.assert_frame_equal(onnx64.per_clip, torch64.per_clip, check_exact=True)
+    pd.testing.assert_frame_equal(onnx64.by_type, torch64.by_type, check_exact=True)
+
+
+@pytest.mark.parametrize("activation", sorted(ONNX_ACTIVATIONS))
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_every_activation_exports_in_either_precision(activation, precision):
+    import torch
+
+    from quadmimic.agents.ppo import ACTIVATIONS
+
+    rng = np.random.default_rng(5)
+    sizes = [7, 16, 16, 12]
+    layers = tuple(
+        (rng.normal(0, 0.7, (b, a)).astype(np.float32), rng.normal(0, 0.3, b).astype(np.float32))
+        for a, b in itertools.pairwise(sizes)
+    )
+    bound = np.full(12, 1.5, dtype=np.float32)
+    weights = PolicyWeights(layers, activation, -bound, bound)
+    graph = build_graph(weights, sizes[0], precision).SerializeToString()
+    obs = rng.normal(0, 2.0, (64, sizes[0])).astype(np.float32)
+    import onnxruntime as ort
+
+    (onnx_actions,) = ort.InferenceSession(graph, providers=["CPUExecutionProvider"]).run(
+        None, {"obs": obs}
+    )
+    dtype = torch.float64 if precision == "float64" else torch.float32
+    x = torch.as_tensor(obs, dtype=dtype)
+    with torch.no_grad():
+        for i, (w, b) in enumerate(layers):
+            x = x @ torch.as_tensor(w, dtype=dtype).T + torch.as_tensor(b, dtype=dtype)
+            if i < len(layers) - 1:
+                x = ACTIVATIONS[activation]()(x)
+    expected = np.clip(x.numpy().astype(np.float32), -bound, bound)
+    assert onnx_actions.dtype == np.float32
+    if precision == "float64":
+        np.testing.assert_array_equal(onnx_actions, expected)
+    else:
+        np.testing.assert_allclose(onnx_actions, expected, rtol=0, atol=1e-5)
+    assert np.any(np.abs(expected) == bound)  # the bounds are exercised
+
+
 def test_bench_eval_of_the_policy_imports_neither_torch_nor_sb3(exported):
     _, policy_path = exported
     code = (
@@ -167,3 +234,7 @@ def test_bench_export_and_its_errors(exported, tmp_path, capsys):
     assert "one of them" in capsys.readouterr().err
     assert main(["eval", "--policy", str(tmp_path / "nothing.onnx")]) == 2
     assert "no such policy file" in capsys.readouterr().err
+    assert main(["eval", "--policy", str(policy_path), "--precision", "float64"]) == 2
+    assert "precision it was exported with" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["export", str(run.path), "-o", str(tmp_path / "x"), "--precision", "float16"])
