@@ -16,7 +16,7 @@ from typing import Any
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
 from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.assets.motions.real import RealMotionsMissing
-from quadmimic.envs.backends import available_backends
+from quadmimic.envs.backends import engine_backends
 from quadmimic.envs.config import to_dict
 from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
 from quadmimic.experiments.spec import Evaluation, Experiment, Preset
@@ -113,7 +113,7 @@ def expand(
     p = preset(preset_name)
     seeds = seeds or p.seeds
     recipe = recipe or p.recipe
-    installed = [b for b, ok in available_backends().items() if ok]
+    installed = engine_backends()
     merged: dict[str, dict[str, Any]] = {}
     for exp_name in experiment_names(name, preset_name):
         experiment = EXPERIMENTS[exp_name]

@@ -69,7 +69,8 @@ class Evaluation:
     latencies_ms: tuple[float, ...] = (0.0,)
     """Action latencies (ms, whole control steps) to evaluate at; 0 is none."""
     backends: tuple[str, ...] = ("train",)
-    """``"train"``: the backend the cell trained on; ``"all"``: every installed one."""
+    """``"train"``: the backend the cell trained on; ``"all"``: one installed backend per
+    physics engine (:func:`~quadmimic.envs.backends.engine_backends`)."""
     checkpoints: tuple[float, ...] = (1.0,)
     """Fractions of the training budget (1.0: the final policy); the latest checkpoint at or
     before each is used."""

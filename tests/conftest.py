@@ -7,11 +7,15 @@ import numpy as np
 import pytest
 
 from quadmimic.assets.motions.builtin import stand_clip, trot_clip
-from quadmimic.envs.backends import available_backends
+from quadmimic.envs.backends import available_backends, engine_backends
 from quadmimic.envs.motion_library import MotionLibrary
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
-BACKENDS = [name for name, ok in available_backends().items() if ok]
+# The contract suite runs on every physics engine (warp, MuJoCo's physics on a Warp device,
+# has its own tests: tests/envs/backends/test_warp_backend.py).
+BACKENDS = engine_backends()
+# Plus the warp backend where mujoco_warp is installed: the termination and friction tests.
+WITH_WARP = BACKENDS + (["warp"] if available_backends()["warp"] else [])
 
 
 @pytest.fixture(autouse=True)

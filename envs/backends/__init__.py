@@ -12,7 +12,12 @@ from quadmimic.envs.state import SimState
 BACKENDS = {
     "mujoco": ("quadmimic.envs.backends.mujoco_backend", "MujocoBackend", "mujoco"),
     "pybullet": ("quadmimic.envs.backends.pybullet_backend", "PybulletBackend", "pybullet"),
+    # MuJoCo's physics again, on a Warp device: pip install -e ".[gpu]".
+    "warp": ("quadmimic.envs.backends.warp_backend", "WarpBackend", "mujoco_warp"),
 }
+ENGINE_OF = {"mujoco": "mujoco", "pybullet": "bullet", "warp": "mujoco"}
+"""The physics engine each backend runs: "every engine" (sim-to-sim, the contract suite) means
+one backend per engine, the first installed in :data:`BACKENDS` order."""
 
 
 class BackendUnavailableError(RuntimeError):
@@ -25,6 +30,17 @@ def available_backends() -> dict[str, bool]:
         name: importlib.util.find_spec(engine) is not None
         for name, (_, _, engine) in BACKENDS.items()
     }
+
+
+def engine_backends() -> list[str]:
+    """One installed backend per physics engine (MuJoCo C, Bullet): what "evaluate on every
+    backend" means. The warp backend is MuJoCo's physics on another device, not a second
+    engine, and on a CPU far slower; it is asked for by name."""
+    chosen: dict[str, str] = {}
+    for name, ok in available_backends().items():
+        if ok:
+            chosen.setdefault(ENGINE_OF[name], name)
+    return list(chosen.values())
 
 
 def backend_import_status() -> dict[str, str]:
@@ -60,4 +76,5 @@ __all__ = [
     "available_backends",
     "backend_import_status",
     "create_backend",
+    "engine_backends",
 ]

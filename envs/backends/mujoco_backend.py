@@ -10,17 +10,17 @@ import copy
 
 import numpy as np
 
-from quadmimic.assets.robot.a1 import TRUNK_LINK
-from quadmimic.assets.robot.rotations import quat_to_matrix
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
 from quadmimic.envs.backends.mujoco_model import (
-    FLOOR,
     SENSOR_FLOOR_ALL,
     SENSOR_FOOT,
     SENSOR_SELF,
     MujocoModelSpec,
+    apply_env_params,
     build_model,
+    qpos_qvel_of,
     sensor_slices,
+    state_of,
 )
 from quadmimic.envs.state import SimState
 
@@ -73,27 +73,13 @@ class MujocoBackend:
     # -- state -------------------------------------------------------------------------------
     def set_state(self, env_ids: np.ndarray, state: SimState) -> None:
         env_ids = np.asarray(env_ids)
-        qpos = np.concatenate([state.base_pos, state.base_quat, state.joint_pos], axis=1)
-        rot = quat_to_matrix(state.base_quat)
-        # MuJoCo's free joint takes the angular velocity in the body frame.
-        ang_body = np.einsum("nji,nj->ni", rot, state.base_ang_vel)
-        qvel = np.concatenate([state.base_lin_vel, ang_body, state.joint_vel], axis=1)
+        qpos, qvel = qpos_qvel_of(state)
         self._state[env_ids, 0] = 0.0
         self._state[env_ids, _QPOS] = qpos
         self._state[env_ids, _QVEL] = qvel
 
     def get_state(self) -> SimState:
-        qpos = self._state[:, _QPOS]
-        qvel = self._state[:, _QVEL]
-        rot = quat_to_matrix(qpos[:, 3:7])
-        return SimState(
-            base_pos=qpos[:, :3].copy(),
-            base_quat=qpos[:, 3:7].copy(),
-            joint_pos=qpos[:, 7:].copy(),
-            base_lin_vel=qvel[:, :3].copy(),
-            base_ang_vel=np.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
-            joint_vel=qvel[:, 6:].copy(),
-        )
+        return state_of(self._state[:, _QPOS], self._state[:, _QVEL])
 
     def physics_snapshot(self) -> np.ndarray:
         """Every env's mjSTATE_FULLPHYSICS row (time, qpos, qvel): all ``rollout`` starts from."""
@@ -113,26 +99,13 @@ class MujocoBackend:
     # -- per-env parameters -----------------------------------------------------------------
     def set_env_params(self, env_ids: np.ndarray, params: EnvParams) -> None:
         """Write ``params`` into each env's own ``MjModel`` copy (made on first use): floor
-        friction, trunk mass and CoM, actuator gains, damping and force range."""
-        import mujoco
-
-        base = self.model
-        floor, trunk = base.geom(FLOOR).id, base.body(TRUNK_LINK).id
-        kp, kd = self.params.kp, self.params.kd
+        friction, trunk mass and CoM, actuator gains, damping and force range
+        (:func:`~quadmimic.envs.backends.mujoco_model.apply_env_params`)."""
+        base, kp, kd = self.model, self.params.kp, self.params.kd
         for i, k in enumerate(np.asarray(env_ids).tolist()):
             if self._models[k] is base:
                 self._models[k] = copy.copy(base)
-            model = self._models[k]
-            strength = params.motor_strength[i]
-            model.geom_friction[floor, 0] = params.friction[i]
-            model.body_mass[trunk] = base.body_mass[trunk] + params.added_mass[i]
-            model.body_ipos[trunk] = base.body_ipos[trunk] + params.com_offset[i]
-            model.actuator_gainprm[:, 0] = kp * params.kp_scale[i] * strength
-            model.actuator_biasprm[:, 1] = -kp * params.kp_scale[i] * strength
-            model.actuator_biasprm[:, 2] = -kd * params.kd_scale[i] * strength
-            model.actuator_forcerange[:] = base.actuator_forcerange * strength
-            # The subtree masses (and the solver's inverse weights) follow the new mass.
-            mujoco.mj_setConst(model, self._datas[0])
+            apply_env_params(self._models[k], base, params, i, kp, kd, self._datas[0])
 
     def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
         """Add ``delta`` (world frame) to the free joint's linear velocity: a push."""

@@ -136,6 +136,55 @@ def sensor_slices(model) -> dict[str, int]:
     return {model.sensor(i).name: int(model.sensor_adr[i]) for i in range(model.nsensor)}
 
 
+def qpos_qvel_of(state) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 19) qpos and (n, 18) qvel of a :class:`~quadmimic.envs.state.SimState`: MuJoCo's
+    free joint takes the angular velocity in the body frame."""
+    from quadmimic.assets.robot.rotations import quat_to_matrix
+
+    qpos = np.concatenate([state.base_pos, state.base_quat, state.joint_pos], axis=1)
+    rot = quat_to_matrix(state.base_quat)
+    ang_body = np.einsum("nji,nj->ni", rot, state.base_ang_vel)
+    qvel = np.concatenate([state.base_lin_vel, ang_body, state.joint_vel], axis=1)
+    return qpos, qvel
+
+
+def state_of(qpos: np.ndarray, qvel: np.ndarray):
+    """The :class:`~quadmimic.envs.state.SimState` of (n, 19) qpos and (n, 18) qvel (copies,
+    float64)."""
+    from quadmimic.assets.robot.rotations import quat_to_matrix
+    from quadmimic.envs.state import SimState
+
+    qpos, qvel = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+    rot = quat_to_matrix(qpos[:, 3:7])
+    return SimState(
+        base_pos=qpos[:, :3].copy(),
+        base_quat=qpos[:, 3:7].copy(),
+        joint_pos=qpos[:, 7:].copy(),
+        base_lin_vel=qvel[:, :3].copy(),
+        base_ang_vel=np.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
+        joint_vel=qvel[:, 6:].copy(),
+    )
+
+
+def apply_env_params(model, base, params, i: int, kp: float, kd: float, scratch) -> None:
+    """Write row ``i`` of ``params`` (:class:`~quadmimic.envs.backends.base.EnvParams`) into
+    ``model``, a copy of ``base``: floor friction, trunk mass and CoM, actuator gains, damping
+    and force range; then the constants that follow from them (subtree masses, the solver's
+    inverse weights), with ``scratch`` an ``MjData`` of the model."""
+    import mujoco
+
+    floor, trunk = base.geom(FLOOR).id, base.body(TRUNK_LINK).id
+    strength = params.motor_strength[i]
+    model.geom_friction[floor, 0] = params.friction[i]
+    model.body_mass[trunk] = base.body_mass[trunk] + params.added_mass[i]
+    model.body_ipos[trunk] = base.body_ipos[trunk] + params.com_offset[i]
+    model.actuator_gainprm[:, 0] = kp * params.kp_scale[i] * strength
+    model.actuator_biasprm[:, 1] = -kp * params.kp_scale[i] * strength
+    model.actuator_biasprm[:, 2] = -kd * params.kd_scale[i] * strength
+    model.actuator_forcerange[:] = base.actuator_forcerange * strength
+    mujoco.mj_setConst(model, scratch)
+
+
 def nominal_qpos(height: float, joint_pos: np.ndarray) -> np.ndarray:
     qpos = np.zeros(19)
     qpos[2] = height

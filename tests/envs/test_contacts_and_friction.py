@@ -10,7 +10,7 @@ from quadmimic.assets.robot.rotations import quat_from_axis_angle
 from quadmimic.envs import make
 from quadmimic.envs.backends.mujoco_model import FLOOR
 from quadmimic.envs.state import SimState
-from tests.conftest import BACKENDS
+from tests.conftest import WITH_WARP
 
 UPSIDE_DOWN = quat_from_axis_angle(np.array([1.0, 0.0, 0.0]), np.array(np.pi))
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
@@ -60,7 +60,7 @@ def _first_step(backend, motions, state, overrides=None):
     return result
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", WITH_WARP)
 def test_trunk_on_the_ground_terminates(backend, motions):
     state = _state([0.0, 0.0, 0.0565], UPSIDE_DOWN, np.tile([0.0, 0.75, -1.5], 4))
     assert _mujoco_contacts(state) == {(FLOOR, "trunk")}
@@ -68,7 +68,7 @@ def test_trunk_on_the_ground_terminates(backend, motions):
     assert result.terminated[0] and result.info["bad_contact"][0] and not result.truncated[0]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", WITH_WARP)
 def test_thigh_on_the_ground_terminates(backend, motions):
     state = _state([0.0, 0.0, 0.11], LEVEL, KNEELING)
     pairs = _mujoco_contacts(state)
@@ -76,14 +76,14 @@ def test_thigh_on_the_ground_terminates(backend, motions):
     assert _first_step(backend, motions, state).terminated[0]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", WITH_WARP)
 def test_self_contact_terminates(backend, motions):
     state = _state([0.0, 0.0, 1.0], LEVEL, SELF_CONTACT)
     assert ("FL_upper", "trunk") in _mujoco_contacts(state)
     assert _first_step(backend, motions, state).terminated[0]
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", WITH_WARP)
 def test_standing_on_the_feet_does_not_terminate(backend, motions):
     env = make("a1_imitation", motions, 1, backend=backend, seed=0)
     env.reset(clip_ids=[0], start_times=[0.0])
@@ -94,7 +94,7 @@ def test_standing_on_the_feet_does_not_terminate(backend, motions):
     env.close()
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", WITH_WARP)
 def test_termination_can_be_disabled(backend, motions):
     state = _state([0.0, 0.0, 0.0565], UPSIDE_DOWN, np.tile([0.0, 0.75, -1.5], 4))
     result = _first_step(backend, motions, state, {"early_termination": False})
@@ -117,7 +117,7 @@ def _slide_after_push(backend, motions, friction: float, speed: float = 1.0) -> 
     return float(distance)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("backend", WITH_WARP)
 def test_low_friction_slides_farther_under_the_same_push(backend, motions):
     low = _slide_after_push(backend, motions, 0.3)
     high = _slide_after_push(backend, motions, 1.5)

@@ -1,0 +1,252 @@
+"""MuJoCo Warp backend: the MuJoCo backend's model, N worlds in one ``mujoco_warp`` Data.
+
+The model is the one :func:`~quadmimic.envs.backends.mujoco_model.build_model` compiles from
+``MjSpec``, put on a Warp device (a GPU when there is one, else Warp's CPU device, where it
+is slow: for correctness checks). The per-env parameters domain randomisation draws are
+batched model fields (one row per world), written from a host ``MjModel`` copy after
+``mj_setConst`` so every derived constant is MuJoCo's. The termination rule reads the same
+contact sensors as the MuJoCo backend, accumulated on the device at every substep by one small
+kernel, so a control step is a fixed sequence of launches: on a GPU it is captured once as a
+CUDA graph and replayed.
+
+Warp computes in float32: the same state gives the MuJoCo backend's step to float32 rounding,
+and a rollout stays within millimetres of it (tests/envs/backends/test_warp_backend.py).
+This backend hands the task numpy arrays (one host copy of the batch per control step); the
+task itself still runs on the host.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+
+import numpy as np
+import warp as wp
+
+from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
+from quadmimic.envs.backends.mujoco_model import (
+    SENSOR_FLOOR_ALL,
+    SENSOR_FOOT,
+    SENSOR_SELF,
+    MujocoModelSpec,
+    apply_env_params,
+    build_model,
+    qpos_qvel_of,
+    sensor_slices,
+    state_of,
+)
+from quadmimic.envs.state import SimState
+
+DEVICE_ENV = "QUADMIMIC_WARP_DEVICE"
+"""Environment variable naming the Warp device ("cpu", "cuda:0", ...); default: the first
+GPU if Warp sees one, else the CPU."""
+
+# Model fields that get one row per world: what EnvParams changes, and the constants
+# mj_setConst derives from it.
+BATCHED_FIELDS = (
+    "geom_friction",
+    "body_mass",
+    "body_ipos",
+    "body_subtreemass",
+    "body_invweight0",
+    "dof_invweight0",
+    "actuator_gainprm",
+    "actuator_biasprm",
+    "actuator_forcerange",
+)
+CONTACTS_PER_WORLD = 32  # a fallen A1 touches the floor with a dozen geoms at most
+CONSTRAINTS_PER_WORLD = 4 * CONTACTS_PER_WORLD + 24  # pyramidal condim 3, plus joint limits
+SNAPSHOT_WIDTH = 1 + 19 + 18 + 18  # time, qpos, qvel, qacc_warmstart
+
+
+@wp.kernel
+def _flag_bad_contacts(
+    sensordata: wp.array2d(dtype=float),
+    floor_all: int,
+    self_contacts: int,
+    foot0: int,
+    foot1: int,
+    foot2: int,
+    foot3: int,
+    bad: wp.array(dtype=int),
+):
+    # The MuJoCo backend's rule: a floor contact of the robot that is not a foot, or any
+    # self-contact, at this substep.
+    w = wp.tid()
+    feet = sensordata[w, foot0] + sensordata[w, foot1] + sensordata[w, foot2]
+    feet += sensordata[w, foot3]
+    if sensordata[w, floor_all] - feet > 0.5 or sensordata[w, self_contacts] > 0.5:
+        bad[w] = 1
+
+
+def warp_device(name: str | None = None):
+    """The Warp device to simulate on: ``name``, else ``$QUADMIMIC_WARP_DEVICE``, else the
+    first GPU, else the CPU."""
+    wp.config.quiet = True  # no banner and no line per kernel module loaded
+    wp.init()
+    name = name or os.environ.get(DEVICE_ENV)
+    if name is None:
+        name = "cuda:0" if wp.is_cuda_available() else "cpu"
+    return wp.get_device(name)
+
+
+class WarpBackend:
+    """N A1 robots in MuJoCo Warp; see :class:`quadmimic.envs.backends.base.PhysicsBackend`."""
+
+    name = "warp"
+    hidden_state = False  # set_state also clears the solver's warm start of those worlds
+
+    def __init__(self, num_envs: int, params: BackendParams, device: str | None = None):
+        import mujoco
+        import mujoco_warp as mjw
+
+        self._mjw = mjw
+        self.num_envs = num_envs
+        self.params = params
+        self.device = warp_device(device)
+        self.model = build_model(
+            MujocoModelSpec(
+                params.timestep,
+                params.friction,
+                params.kp,
+                params.kd,
+                contact_timeconst=params.contact_timeconst,
+            )
+        )
+        # MuJoCo Warp never auto-resets (and refuses the flag): a NaN world stays NaN and
+        # step() reports it, as the MuJoCo backend does with the flag set.
+        self._host = copy.copy(self.model)
+        self._host.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        self._scratch_model = copy.copy(self._host)
+        self._scratch_data = mujoco.MjData(self._host)
+        adr = sensor_slices(self.model)
+        self._sensors = (adr[SENSOR_FLOOR_ALL], adr[SENSOR_SELF], *(adr[s] for s in SENSOR_FOOT))
+        self._feet = [adr[s] for s in SENSOR_FOOT]
+        with wp.ScopedDevice(self.device):
+            self.m = mjw.put_model(self._host, {f: num_envs for f in BATCHED_FIELDS})
+            self.d = mjw.put_data(
+                self._host,
+                mujoco.MjData(self._host),
+                nworld=num_envs,
+                nconmax=CONTACTS_PER_WORLD,
+                njmax=CONSTRAINTS_PER_WORLD,
+            )
+            self._bad = wp.zeros(num_envs, dtype=int)
+        self._graph = None
+        rows = np.zeros((num_envs, 19))
+        rows[:, 3] = 1.0
+        self._write(np.arange(num_envs), rows, np.zeros((num_envs, 18)))
+
+    # -- state -------------------------------------------------------------------------------
+    def _write(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Put rows of qpos / qvel into worlds ``env_ids``: time and warm start cleared."""
+        for array, rows in (
+            (self.d.qpos, qpos),
+            (self.d.qvel, qvel),
+            (self.d.qacc_warmstart, 0.0),
+            (self.d.time, 0.0),
+        ):
+            host = array.numpy()  # a view on the CPU device, a copy on a GPU
+            host[env_ids] = rows
+            array.assign(host)
+
+    def set_state(self, env_ids: np.ndarray, state: SimState) -> None:
+        qpos, qvel = qpos_qvel_of(state)
+        self._write(np.asarray(env_ids), qpos, qvel)
+
+    def get_state(self) -> SimState:
+        return state_of(self.d.qpos.numpy(), self.d.qvel.numpy())
+
+    def physics_snapshot(self) -> np.ndarray:
+        """(N, 56) float64: every world's time, qpos, qvel and solver warm start, the whole of
+        what the next step reads (float32 values, so the round trip is exact)."""
+        d = self.d
+        return np.concatenate(
+            [
+                d.time.numpy()[:, None],
+                d.qpos.numpy(),
+                d.qvel.numpy(),
+                d.qacc_warmstart.numpy(),
+            ],
+            axis=1,
+        ).astype(np.float64)
+
+    def load_physics_snapshot(self, snapshot: np.ndarray) -> bool:
+        """Restore :meth:`physics_snapshot` (exact: True); ValueError if malformed."""
+        snapshot = np.asarray(snapshot, dtype=np.float64)
+        if snapshot.shape != (self.num_envs, SNAPSHOT_WIDTH) or not np.isfinite(snapshot).all():
+            raise ValueError(
+                f"a warp snapshot must be finite, of shape {(self.num_envs, SNAPSHOT_WIDTH)}, "
+                f"got {snapshot.shape}"
+            )
+        parts = np.split(snapshot, [1, 20, 38], axis=1)
+        arrays = (self.d.time, self.d.qpos, self.d.qvel, self.d.qacc_warmstart)
+        for array, part in zip(arrays, parts, strict=True):
+            array.assign(part.reshape(array.shape).astype(np.float32))
+        return True
+
+    # -- per-env parameters -----------------------------------------------------------------
+    def set_env_params(self, env_ids: np.ndarray, params: EnvParams) -> None:
+        """Each env's row of the batched model fields, as the MuJoCo backend's per-env model
+        copy has them (:func:`~quadmimic.envs.backends.mujoco_model.apply_env_params`)."""
+        ids = np.asarray(env_ids).reshape(-1)
+        hosts = {f: getattr(self.m, f).numpy() for f in BATCHED_FIELDS}
+        model, base = self._scratch_model, self._host
+        for i, k in enumerate(ids.tolist()):
+            apply_env_params(
+                model, base, params, i, self.params.kp, self.params.kd, self._scratch_data
+            )
+            for f in BATCHED_FIELDS:
+                hosts[f][k] = getattr(model, f).reshape(hosts[f][k].shape)
+        for f in BATCHED_FIELDS:
+            getattr(self.m, f).assign(hosts[f])
+
+    def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
+        """Add ``delta`` (world frame) to the free joint's linear velocity: a push."""
+        qvel = self.d.qvel.numpy()
+        qvel[np.asarray(env_ids), :3] += np.asarray(delta, dtype=np.float32)
+        self.d.qvel.assign(qvel)
+
+    # -- stepping ----------------------------------------------------------------------------
+    def _substeps(self) -> None:
+        self._bad.zero_()
+        for _ in range(self.params.substeps):
+            self._mjw.step(self.m, self.d)
+            wp.launch(
+                _flag_bad_contacts,
+                dim=self.num_envs,
+                inputs=[self.d.sensordata, *self._sensors, self._bad],
+            )
+
+    def step(self, targets: np.ndarray) -> StepContacts:
+        self.d.ctrl.assign(np.asarray(targets, dtype=np.float32))
+        with wp.ScopedDevice(self.device):
+            if not self.device.is_cuda:
+                self._substeps()
+            else:
+                if self._graph is None:  # the first step compiles; capture the second
+                    self._substeps()
+                    with wp.ScopedCapture() as capture:
+                        self._substeps()
+                    self._graph = capture.graph
+                    # The capture ran nothing: the step above was the real one.
+                else:
+                    wp.capture_launch(self._graph)
+        qpos, qvel = self.d.qpos.numpy(), self.d.qvel.numpy()
+        diverged = ~(np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1))
+        diverged |= np.any(np.abs(np.nan_to_num(qvel)) > self.params.max_joint_speed, axis=1)
+        if diverged.any():
+            # Leave a finite state behind; the env resets these rows before the next step.
+            rows = np.zeros((int(diverged.sum()), 19))
+            rows[:, 3] = 1.0
+            self._write(np.flatnonzero(diverged), rows, np.zeros((len(rows), 18)))
+        sensors = self.d.sensordata.numpy()
+        bad = self._bad.numpy().astype(bool)
+        return StepContacts(
+            bad_contact=bad & ~diverged,
+            foot_contact=sensors[:, self._feet] > 0.5,
+            diverged=diverged,
+        )
+
+    def close(self) -> None:
+        self._graph = None
