@@ -15,6 +15,9 @@ built by :mod:`quadmimic.envs.backends.pybullet_model`; this module steps it. Wh
   orientations and the linear velocity (of the link origin, not of the centre of mass) are
   converted both ways from PyBullet's inertial frame. PyBullet returns either sign of a
   quaternion; states come back with w >= 0 (the same rotation);
+- a trunk CoM offset (``EnvParams.com_offset``) cannot be set on a body PyBullet has built:
+  the env's robot is rebuilt from a URDF with the trunk's centre of mass moved
+  (:mod:`quadmimic.envs.backends.pybullet_com`), in its state, whenever its offset changes;
 - divergence: MuJoCo's rule (non-finite, or a generalized velocity beyond
   ``max_joint_speed``) on the final state, plus a joint-speed check at every substep so a
   runaway is never integrated further. The env is left parked (standing still, nominal pose)
@@ -40,6 +43,7 @@ import numpy as np
 from quadmimic.assets.robot.model import load_robot
 from quadmimic.assets.robot.rotations import cross, quat_to_matrix
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
+from quadmimic.envs.backends.pybullet_com import TrunkVariants, trunk_shift
 from quadmimic.envs.backends.pybullet_model import (
     RobotLayout,
     configure_world,
@@ -48,7 +52,14 @@ from quadmimic.envs.backends.pybullet_model import (
     slot_group,
     slot_origin,
 )
-from quadmimic.envs.backends.pybullet_snapshot import pack, restore_world, save_world, unpack
+from quadmimic.envs.backends.pybullet_snapshot import (
+    pack,
+    pack_world,
+    restore_world,
+    save_world,
+    unpack,
+    unpack_world,
+)
 from quadmimic.envs.state import STATE_SIZE, STATE_SLICES, SimState, pack_state, unpack_state
 
 # Beyond this a position is not a simulation any more (slots span at most a few km).
@@ -87,21 +98,31 @@ class PybulletWorld:
         # Per-env parameters (EnvParams.to_array rows) once set_env_params was called; until
         # then the PD loop uses the scalar gains, as it always did.
         self.env_params: np.ndarray | None = None
-        self.client = pybullet.connect(pybullet.DIRECT)
-        cid = self.client
+        self._variants = TrunkVariants(self._urdf)  # URDFs with the trunk CoM moved
+        self._poisoned = np.zeros(self.num, dtype=bool)
+        self._build()
+        self.set_state(np.arange(self.num), np.repeat(self._parked[None], self.num, axis=0))
+
+    def _build(self) -> None:
+        """A new client with the ground and every env's robot as first loaded (no CoM shift)."""
+        self.client = self._p.connect(self._p.DIRECT)
         # Disconnect when garbage collected without close(): PyBullet has a fixed number of
         # client slots, and a test session makes many envs.
-        self._finalizer = weakref.finalize(self, pybullet.disconnect, physicsClientId=cid)
-        self.plane = configure_world(pybullet, cid, params)
+        self._finalizer = weakref.finalize(self, self._p.disconnect, physicsClientId=self.client)
+        self.plane = configure_world(self._p, self.client, self.params)
         self.bodies = np.full(self.num, -1, dtype=np.int64)
         self._env_of_body: dict[int, int] = {}
-        # Envs whose robots were rebuilt, in order: removing and re-adding bodies reorders
-        # Bullet's internal arrays, which a world file assumes; a restore replays these.
-        self._rebuilds: list[int] = []
+        # Envs whose robots were rebuilt, with the trunk CoM shift each was loaded with, in
+        # order: removing and re-adding bodies reorders Bullet's internal arrays, which a world
+        # file assumes; a restore replays these.
+        self._rebuilds: list[tuple[int, tuple[float, ...]]] = []
+        # Each robot's trunk CoM shift (pybullet_com.trunk_shift, link frame) and, where it is
+        # not zero, its base inertial origin in the link frame (layout.inertial_pos otherwise).
+        self._shift = np.zeros((self.num, 3))
+        self._shifted = np.zeros(self.num, dtype=bool)
+        self._inertial_pos = np.zeros((self.num, 3))
         for k in range(self.num):
             self._load_robot(k)
-        self._poisoned = np.zeros(self.num, dtype=bool)
-        self.set_state(np.arange(self.num), np.repeat(self._parked[None], self.num, axis=0))
 
     # -- model -------------------------------------------------------------------------------
     @property
@@ -109,16 +130,23 @@ class PybulletWorld:
         """PyBullet joint index of each of JOINT_NAMES."""
         return self.layout.joint_ids
 
-    def _load_robot(self, k: int) -> None:
-        """(Re)create env k's robot in its slot (:func:`pybullet_model.load_robot_body`)."""
+    def _load_robot(self, k: int, shift: np.ndarray | None = None) -> None:
+        """(Re)create env k's robot in its slot (:func:`pybullet_model.load_robot_body`), with
+        the trunk CoM shift ``shift`` (default: the one it has)."""
         p, cid = self._p, self.client
+        shift = self._shift[k] if shift is None else np.asarray(shift, dtype=np.float64)
+        self._shift[k] = shift
+        self._shifted[k] = np.any(shift)
         old = int(self.bodies[k])
         if old >= 0:
             p.removeBody(old, physicsClientId=cid)
             del self._env_of_body[old]
-            self._rebuilds.append(k)
+            self._rebuilds.append((k, tuple(self._shift[k].tolist())))
         group = slot_group(int(self.slots[k]))
-        body, self.layout = load_robot_body(p, cid, self._urdf, self.origin[k], group, self.layout)
+        with self._variants.path(shift) as urdf:
+            body, self.layout = load_robot_body(p, cid, urdf, self.origin[k], group, self.layout)
+        if self._shifted[k]:
+            self._inertial_pos[k] = self.layout.inertial_pos + shift
         self.bodies[k] = body
         self._env_of_body[body] = k
         if self.env_params is not None:  # a rebuilt robot keeps its env's parameters
@@ -126,13 +154,12 @@ class PybulletWorld:
 
     # -- per-env parameters -------------------------------------------------------------------
     def set_env_params(self, ids: np.ndarray, rows: np.ndarray) -> None:
-        """Give envs ``ids`` (local) the parameters ``rows`` (:meth:`EnvParams.to_array`)."""
+        """Give envs ``ids`` (local) the parameters ``rows`` (:meth:`EnvParams.to_array`).
+
+        An env whose trunk CoM shift changes gets its robot rebuilt in the state it was in
+        (a new body: its contact manifolds start afresh; the task sets the state next anyway).
+        """
         params = EnvParams.from_array(rows)
-        if np.any(params.com_offset != 0.0):
-            raise ValueError(
-                "PyBullet cannot move a link's centre of mass (changeDynamics has no such "
-                "argument): task.randomization.com_offset_range is MuJoCo only"
-            )
         if self.env_params is None:
             self.env_params = EnvParams.nominal(self.num, self.params.friction).to_array()
             info = self._p.getDynamicsInfo(int(self.bodies[0]), -1, physicsClientId=self.client)
@@ -140,7 +167,16 @@ class PybulletWorld:
         ids = np.asarray(ids, dtype=np.int64)
         self.env_params[ids] = params.to_array()
         for k in ids.tolist():
-            self._apply_dynamics(k)
+            row = self.env_params[k]
+            mass = self._nominal_mass + row[1]
+            shift = trunk_shift(row[2:5], mass, self.layout.welded_mass)
+            if np.array_equal(shift, self._shift[k]):
+                self._apply_dynamics(k)
+                continue
+            state, poisoned = self.state[k].copy(), self._poisoned[k]
+            self._load_robot(k, shift)  # applies the dynamics
+            self.set_state(np.array([k]), state[None])
+            self._poisoned[k] = poisoned
 
     def _apply_dynamics(self, k: int) -> None:
         """Env k's friction and trunk mass on its robot (the PD loop reads the gains)."""
@@ -188,7 +224,7 @@ class PybulletWorld:
         quat = rows[:, STATE_SLICES["base_quat"]]
         quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
         rot = quat_to_matrix(quat)
-        offset = rot @ self.layout.inertial_pos
+        offset = self._com_offset(ids, rot)
         com = rows[:, STATE_SLICES["base_pos"]] + offset + self.origin[ids]
         com_quat = _apply(quat, self.layout.times_inertial)
         ang = rows[:, STATE_SLICES["base_ang_vel"]]
@@ -230,7 +266,7 @@ class PybulletWorld:
         # rotation, which is all the task uses (MuJoCo keeps whichever sign it integrates).
         quat *= np.where(quat[:, :1] < 0.0, -1.0, 1.0)
         self._rot = quat_to_matrix(quat)  # of the rows just read; step() reuses it
-        offset = self._rot @ self.layout.inertial_pos
+        offset = self._com_offset(ids, self._rot)
         block = np.empty((len(ids), STATE_SIZE))
         block[:, STATE_SLICES["base_pos"]] = base[:, :3] - offset - self.origin[ids]
         block[:, STATE_SLICES["base_quat"]] = quat
@@ -240,39 +276,51 @@ class PybulletWorld:
         block[:, STATE_SLICES["joint_vel"]] = joints[:, :, 1]
         self.state[ids] = block
 
+    def _com_offset(self, ids: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Link origin -> base inertial origin (len(ids), 3), world frame, of envs ``ids``
+        whose trunk rotations are ``rot``."""
+        offset = rot @ self.layout.inertial_pos
+        moved = self._shifted[ids]
+        if moved.any():
+            # Products summed in a fixed order: an env's bits do not depend on the rows beside
+            # it; unshifted rows keep the product above, as before shifts existed.
+            pos = self._inertial_pos[ids[moved]]
+            offset[moved] = (rot[moved] * pos[:, None, :]).sum(axis=2)
+        return offset
+
     def snapshot(self) -> bytes:
         """This world whole (robots, contact manifolds, the robots rebuilt so far, envs
         awaiting a diverged report) as bytes for :meth:`restore`."""
-        header = np.concatenate([[len(self._rebuilds)], self._rebuilds, self.bodies])
-        return (
-            header.astype("<i8").tobytes()
-            + self._poisoned.astype(np.uint8).tobytes()
-            + save_world(self._p, self.client)
-        )
+        world = save_world(self._p, self.client)
+        return pack_world(self._rebuilds, self.bodies, self._poisoned, world)
 
     def restore(self, blob: bytes) -> bool:
         """Restore :meth:`snapshot`'s ``blob`` (authenticated by the caller): the saved
-        world's robot rebuilds are replayed first, so Bullet's arrays are in the order the
-        world file assumes. False for another env count or a world whose own rebuilds are not
-        the saved ones' start; the caller then sets every env's state itself."""
-        count = int(np.frombuffer(blob, dtype="<i8", count=1)[0]) if len(blob) >= 8 else -1
-        size = 8 * (1 + count + self.num) + self.num
-        if count < 0 or len(blob) <= size:
+        world's robot rebuilds, with their CoM shifts, are replayed first, so Bullet's arrays
+        are in the order the world file assumes; a world whose own rebuilds are not the saved
+        ones' start (set_env_params rebuilt robots for their CoM) is built anew first. False
+        (nothing changed) for another layout or env count, or saved robots of other CoMs than
+        this world's parameters give (the caller sets those first: a world file carries
+        none); False after the replay for other body ids. The caller then sets the states."""
+        saved = unpack_world(blob, self.num)
+        if saved is None:
             return False
-        head = np.frombuffer(blob, dtype="<i8", count=1 + count + self.num)
-        rebuilds, bodies = head[1 : 1 + count], head[1 + count :]
+        final = np.zeros((self.num, 3))
+        for k, shift in saved.rebuilds:
+            final[k] = shift
+        if not np.array_equal(final, self._shift):
+            return False
         done = len(self._rebuilds)
-        if done > count or rebuilds[:done].tolist() != self._rebuilds:
+        if saved.rebuilds[:done] != self._rebuilds:
+            self._finalizer()
+            self._build()
+            done = 0
+        for k, shift in saved.rebuilds[done:]:
+            self._load_robot(k, np.array(shift))
+        if not np.array_equal(saved.bodies, self.bodies):
             return False
-        if np.any((rebuilds < 0) | (rebuilds >= self.num)):
-            return False
-        for k in rebuilds[done:].tolist():
-            self._load_robot(k)
-        if not np.array_equal(bodies, self.bodies):
-            return False
-        poisoned = np.frombuffer(blob, dtype=np.uint8, count=self.num, offset=size - self.num)
-        restore_world(self._p, self.client, blob[size:])
-        self._poisoned[:] = poisoned.astype(bool)
+        restore_world(self._p, self.client, saved.world)
+        self._poisoned[:] = saved.poisoned
         self.read_state()
         return True
 

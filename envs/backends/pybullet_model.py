@@ -111,6 +111,7 @@ class RobotLayout:
     excluded_pairs: list[tuple[int, int]]  # link pairs MuJoCo never collides
     inertial_pos: np.ndarray  # (3,) origin of the base's inertial frame in the link frame
     inertial_quat: np.ndarray  # (4,) its rotation, wxyz
+    welded_mass: float  # kg of the links welded to the base: part of MuJoCo's trunk body
     # q ⊗ Q and q ⊗ Q⁻¹ as linear maps (row i is e_i ⊗ Q): cheaper at small N. Applied
     # by the backend's _apply, not matmul, whose BLAS kernels round differently for
     # different N.
@@ -149,6 +150,8 @@ def read_layout(p, cid: int, body: int, urdf: str) -> RobotLayout:
             ba, bb = body_of(a), body_of(b)
             if ba == bb or parent_body(ba) == bb or parent_body(bb) == ba:
                 excluded.append((a, b))
+    welded = [j for j in range(num_links) if body_of(j) < 0]
+    welded_mass = sum(p.getDynamicsInfo(body, j, physicsClientId=cid)[0] for j in welded)
     dyn = p.getDynamicsInfo(body, -1, physicsClientId=cid)
     # Link -> inertial frame of the base: origin c (link frame), rotation Q (wxyz).
     x, y, z, w = dyn[4]
@@ -159,6 +162,7 @@ def read_layout(p, cid: int, body: int, urdf: str) -> RobotLayout:
         excluded_pairs=excluded,
         inertial_pos=np.array(dyn[3]),
         inertial_quat=np.array([w, x, y, z]),
+        welded_mass=float(welded_mass),
         times_inertial=quat_multiply(np.eye(4), np.array([w, x, y, z])),
         times_inertial_inv=quat_multiply(np.eye(4), np.array([w, -x, -y, -z])),
     )

@@ -9,7 +9,8 @@ they carry an HMAC made with the data directory's secret key
 edited one, is ignored and the caller resumes from the generalized state instead.
 
 Layout of a packed snapshot (uint8): 32-byte HMAC-SHA256 of the rest, then per world a
-little-endian uint64 length and that many bytes (:meth:`PybulletWorld.snapshot`'s blob).
+little-endian uint64 length and that many bytes (:meth:`PybulletWorld.snapshot`'s blob, laid
+out by :func:`pack_world`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import hashlib
 import hmac
 import os
 import tempfile
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,6 +27,59 @@ from quadmimic.assets.storage import secret_key
 
 _MAC_SIZE = 32
 _LENGTH = np.dtype("<u8")
+# First word of a world blob, naming its layout. A blob of the older layout (no CoM shifts in
+# its rebuild list) lacks it and is not restored: that resume starts from the saved states.
+_WORLD_MAGIC = int.from_bytes(b"qmpbwld2", "little")
+
+
+@dataclass(frozen=True)
+class WorldBlob:
+    """One world's snapshot, read back (:func:`unpack_world`)."""
+
+    rebuilds: list[tuple[int, tuple[float, ...]]]
+    """(env, trunk CoM shift) of every robot rebuilt since the world was built, in order."""
+    bodies: np.ndarray
+    """(num,) body id of each env's robot."""
+    poisoned: np.ndarray
+    """(num,) bool: envs whose next step reports a divergence."""
+    world: bytes
+    """The world file (:func:`save_world`)."""
+
+
+def pack_world(
+    rebuilds: list[tuple[int, tuple[float, ...]]],
+    bodies: np.ndarray,
+    poisoned: np.ndarray,
+    world: bytes,
+) -> bytes:
+    """A world's snapshot as bytes: int64 magic, rebuild count c, c env ids, the num body ids;
+    then c x 3 float64 CoM shifts, num poisoned flags (uint8) and the world file."""
+    count = len(rebuilds)
+    envs = np.array([k for k, _ in rebuilds], dtype="<i8")
+    shifts = np.array([s for _, s in rebuilds], dtype="<f8").reshape(count, 3)
+    head = np.concatenate([np.array([_WORLD_MAGIC, count], dtype="<i8"), envs, bodies])
+    head = head.astype("<i8")  # no float64 on the way: the magic needs all 63 bits
+    return head.tobytes() + shifts.tobytes() + np.asarray(poisoned, np.uint8).tobytes() + world
+
+
+def unpack_world(blob: bytes, num: int) -> WorldBlob | None:
+    """:func:`pack_world`'s parts for a world of ``num`` envs; None for another layout, env
+    count or an env id out of range."""
+    if len(blob) < 16:
+        return None
+    magic, count = np.frombuffer(blob, dtype="<i8", count=2).tolist()
+    ints = 8 * (2 + count + num)
+    size = ints + 24 * count + num
+    if magic != _WORLD_MAGIC or count < 0 or len(blob) <= size:
+        return None
+    head = np.frombuffer(blob, dtype="<i8", count=2 + count + num)
+    envs, bodies = head[2 : 2 + count], head[2 + count :]
+    shifts = np.frombuffer(blob, dtype="<f8", count=3 * count, offset=ints).reshape(count, 3)
+    if np.any((envs < 0) | (envs >= num)) or not np.all(np.isfinite(shifts)):
+        return None
+    poisoned = np.frombuffer(blob, dtype=np.uint8, count=num, offset=ints + 24 * count)
+    rebuilds = list(zip(envs.tolist(), map(tuple, shifts.tolist()), strict=True))
+    return WorldBlob(rebuilds, bodies.copy(), poisoned.astype(bool), blob[size:])
 
 
 def save_world(p, client: int) -> bytes:

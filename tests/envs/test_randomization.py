@@ -199,8 +199,9 @@ def test_observation_noise_is_on_the_robot_part_only_and_changes_no_physics(smok
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_loaded_state_dict_steps_as_the_uninterrupted_env(smoke, backend):
     keys = {k.removeprefix("task.randomization."): v for k, v in RANDOMIZED.items()}
-    if backend == "mujoco":  # the recipe leaves it out: PyBullet cannot move a CoM
-        keys["com_offset_range"] = (-0.03, 0.03)
+    # Not in the recipe; on PyBullet every draw rebuilds a robot, and a resumed env rebuilds
+    # its own before the saved world (and its rebuilds) is restored.
+    keys["com_offset_range"] = (-0.03, 0.03)
     keys["push_interval_s"] = 0.1  # pushes due on both sides of the save
     first, second = _actions(3, 12), _actions(3, 12, seed=2)
     env = _env(smoke, backend=backend, **keys)

@@ -8,9 +8,11 @@ import pytest
 
 from quadmimic.assets.robot.a1 import NOMINAL_POSE, TRUNK_LINK
 from quadmimic.assets.robot.kinematics import standing_height
+from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.rotations import quat_to_matrix
 from quadmimic.envs.backends import create_backend
 from quadmimic.envs.backends.base import EnvParams
-from quadmimic.envs.state import SimState
+from quadmimic.envs.state import SimState, pack_state
 from tests.conftest import BACKENDS
 from tests.envs.backends.backend_params import backend_params
 
@@ -121,15 +123,81 @@ def test_motor_strength_scales_gains_and_torque_limit(backend):
     plain.close()
 
 
-def test_com_offset_moves_the_mujoco_trunk_and_pybullet_refuses_it(backend):
-    sim = create_backend(backend, 1, backend_params())
-    params = _with(1, 0, com_offset=[0.02, 0.0, -0.01])
-    if backend == "mujoco":
-        sim.set_env_params(np.array([0]), params)
-        trunk = sim.model.body(TRUNK_LINK).id
-        shift = sim._models[0].body_ipos[trunk] - sim.model.body_ipos[trunk]
-        np.testing.assert_allclose(shift, [0.02, 0.0, -0.01], atol=1e-15)
-    else:
-        with pytest.raises(ValueError, match="MuJoCo only"):
-            sim.set_env_params(np.array([0]), params)
+def _robot_com(backend, env: int) -> np.ndarray:
+    """Centre of mass of env ``env``'s whole robot (world frame, from its slot's origin)."""
+    if backend.name == "mujoco":
+        import mujoco
+
+        model = backend._models[env]
+        data = mujoco.MjData(model)
+        data.qpos[:] = backend._state[env, 1:20]
+        mujoco.mj_kinematics(model, data)
+        return (model.body_mass[:, None] * data.xipos).sum(axis=0) / model.body_mass.sum()
+    world = backend._world
+    p, body, cid = world._p, int(world.bodies[env]), world.client
+    pos = [p.getBasePositionAndOrientation(body, physicsClientId=cid)[0]]
+    for link in range(world.layout.num_links):  # link CoMs (linkWorldPosition)
+        pos.append(
+            p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=cid)[0]
+        )
+    mass = [p.getDynamicsInfo(body, j, physicsClientId=cid)[0] for j in range(-1, len(pos) - 1)]
+    mass = np.array(mass)
+    return (mass[:, None] * np.array(pos)).sum(axis=0) / mass.sum() - world.origin[env]
+
+
+def test_a_com_offset_moves_the_robots_centre_of_mass_by_the_trunks_share(backend):
+    """An offset d (trunk frame) moves the trunk's centre of mass by R d, so the robot's by
+    (trunk mass / robot mass) R d, with the trunk's added mass counted: on PyBullet too, whose
+    trunk link is MuJoCo's trunk body without the 1 g imu link welded to it."""
+    sim = create_backend(backend, 2, backend_params())
+    state = _sliding(2, speed=0.0)
+    quat = np.array([0.9, 0.2, -0.3, 0.25])
+    state.base_quat[:] = quat / np.linalg.norm(quat)
+    offset = np.array([0.02, -0.01, 0.015])
+    params = EnvParams.nominal(2, 0.8)
+    params.added_mass[:] = 0.5
+    params.com_offset[1] = offset
+    sim.set_env_params(np.arange(2), params)
+    sim.set_state(np.arange(2), state)  # the same pose in both envs
+    robot = load_robot()
+    share = (robot.trunk_mass + 0.5) / (robot.total_mass + 0.5)
+    expected = share * quat_to_matrix(state.base_quat[0]) @ offset
+    np.testing.assert_allclose(_robot_com(sim, 1) - _robot_com(sim, 0), expected, atol=1e-9)
+    # The state stays the trunk link's (PyBullet: converted with the moved inertial frame).
+    np.testing.assert_allclose(pack_state(sim.get_state()), pack_state(state), atol=1e-12)
     sim.close()
+
+
+def _nose_down(state: SimState) -> np.ndarray:
+    """sin(pitch) of each trunk: how far below the horizon its x axis points."""
+    return -quat_to_matrix(state.base_quat)[:, 2, 0]
+
+
+def test_a_forward_com_pitches_the_standing_robot_nose_down(backend):
+    """Standing 0.5 s on PD-held nominal joints: with the CoM 3 cm forward the front legs carry
+    more and give more, so the trunk pitches nose down against the nominal robot, and nose up
+    with it 3 cm back (MuJoCo: 5.4 and 5.6 mrad; PyBullet 4.5 and 4.5)."""
+    sim = create_backend(backend, 3, backend_params())
+    params = EnvParams.nominal(3, 0.8)
+    params.com_offset[0] = [0.03, 0.0, 0.0]
+    params.com_offset[2] = [-0.03, 0.0, 0.0]
+    sim.set_env_params(np.arange(3), params)
+    forward, nominal, back = _nose_down(_run(sim, _sliding(3, speed=0.0), steps=25))
+    assert forward > nominal + 3e-3 and nominal > back + 3e-3
+    sim.close()
+
+
+def test_an_offset_set_back_to_zero_is_the_nominal_robot_bit_for_bit(backend):
+    """Offsets given and taken back (PyBullet: env 1's robot rebuilt twice) leave a robot that
+    steps exactly like one never offset."""
+    sim = create_backend(backend, 2, backend_params())
+    fresh = create_backend(backend, 2, backend_params())
+    sim.set_env_params(np.array([1]), _with(1, 0, com_offset=[0.02, 0.01, -0.01]))
+    _run(sim, _sliding(2, speed=0.0))
+    sim.set_env_params(np.arange(2), EnvParams.nominal(2, 0.8))
+    if backend == "pybullet":
+        assert [k for k, _ in sim._world._rebuilds] == [1, 1]
+    a, b = _run(sim, _sliding(2)), _run(fresh, _sliding(2))
+    np.testing.assert_array_equal(pack_state(a)[1], pack_state(b)[1])
+    sim.close()
+    fresh.close()

@@ -18,7 +18,10 @@ Tolerances and why (measured gaps in brackets, dt 0.002 s, μ 0.8):
   of (control step, foot) pairs [94.5 %], each foot at least 85 % [92-98 %], the differences
   at touchdown and lift-off (one control step early or late);
 - sliding 1 s after a 1 m/s push at μ 0.3: distances within 3 cm [11.0 vs 12.4 cm] (this is
-  what caught PyBullet dropping the foot friction to its default 0.5, which doubled the slide).
+  what caught PyBullet dropping the foot friction to its default 0.5, which doubled the slide);
+- the trunk CoM 3 cm forward vs 3 cm back, standing 0.5 s on PD-held joints: the pitch between
+  the two within 30 % [11.0 vs 9.0 mrad nose down], the feet's compliance at the contact
+  differing as above.
 """
 
 from __future__ import annotations
@@ -28,9 +31,13 @@ import pytest
 
 from quadmimic.assets.robot.a1 import LEGS
 from quadmimic.envs import make
+from quadmimic.envs.backends import create_backend
+from quadmimic.envs.backends.base import EnvParams
 from quadmimic.envs.observation import observation
 from quadmimic.envs.task import query_window, reward_terms, robot_features
 from tests.conftest import BACKENDS
+from tests.envs.backends.backend_params import backend_params
+from tests.envs.backends.test_env_params import _nose_down, _run, _sliding
 
 pytestmark = pytest.mark.skipif(
     not {"mujoco", "pybullet"} <= set(BACKENDS), reason="needs both MuJoCo and PyBullet"
@@ -142,3 +149,18 @@ def test_low_friction_slide_agrees(motions):
         env.close()
     assert slides["mujoco"] > 0.05 and slides["pybullet"] > 0.05
     assert abs(slides["mujoco"] - slides["pybullet"]) < 0.03, slides  # 11.0 vs 12.4 cm
+
+
+def test_a_com_offset_pitches_both_robots_alike():
+    """The same draw is the same robot: the CoM offset's pitch agrees in sign and size."""
+    pitch = {}
+    for name in PAIR:
+        sim = create_backend(name, 2, backend_params())
+        params = EnvParams.nominal(2, 0.8)
+        params.com_offset[:, 0] = [0.03, -0.03]
+        sim.set_env_params(np.arange(2), params)
+        forward, back = _nose_down(_run(sim, _sliding(2, speed=0.0), steps=25))
+        pitch[name] = forward - back
+        sim.close()
+    assert pitch["mujoco"] > 5e-3 and pitch["pybullet"] > 5e-3
+    np.testing.assert_allclose(pitch["pybullet"], pitch["mujoco"], rtol=0.3)

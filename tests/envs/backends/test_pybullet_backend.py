@@ -16,6 +16,7 @@ from quadmimic.assets.robot.kinematics import forward_kinematics, standing_heigh
 from quadmimic.assets.robot.model import load_robot
 from quadmimic.assets.robot.rotations import quat_from_axis_angle, quat_multiply, quat_normalize
 from quadmimic.envs.backends import backend_import_status, create_backend
+from quadmimic.envs.backends.base import EnvParams
 from quadmimic.envs.state import SimState, pack_state
 
 p = pytest.importorskip("pybullet")
@@ -136,6 +137,51 @@ def test_model_matches_the_urdf_and_the_mujoco_settings(world):
     assert tuple(names) == JOINT_NAMES
     effort = [p.getJointInfo(body, j, physicsClientId=cid)[10] for j in world.joint_ids]
     np.testing.assert_array_equal(effort, ROBOT.effort_limit)
+
+
+def _dynamics(world: PybulletWorld, env: int) -> tuple[list[tuple], np.ndarray]:
+    """Dynamics info of every link and joint info of every joint (less the joint's pose in
+    its parent's inertial frame, which moves with it), and the links' frames (slot frame)."""
+    body, cid = int(world.bodies[env]), world.client
+    links = range(-1, world.layout.num_links)
+    info = [p.getDynamicsInfo(body, j, physicsClientId=cid) for j in links]
+    for j in links[1:]:
+        joint = p.getJointInfo(body, j, physicsClientId=cid)
+        info.append(joint[:14] + joint[16:])
+    # Each link's centre of mass frame (the link frames PyBullet reports in single precision).
+    now = [
+        p.getLinkState(body, j, computeForwardKinematics=True, physicsClientId=cid)
+        for j in links[1:]
+    ]
+    frames = [np.concatenate(link[:2]) for link in now]
+    return info, np.array(frames) - np.append(world.origin[env], [0.0] * 4)
+
+
+def test_a_com_offset_rebuilds_the_robot_with_only_its_trunk_com_moved(world):
+    """Env 1's robot comes back from a URDF variant: every link and joint as env 0's robot with
+    the same parameters, but the trunk's inertial origin, moved by the offset scaled for the
+    1 g imu link welded to the trunk; same principal axes, same state and link frames, other
+    envs untouched."""
+    offset = np.array([0.02, -0.01, 0.03])
+    params = EnvParams.nominal(2, 0.8)
+    params.friction[:] = 0.5
+    params.added_mass[:] = 0.3
+    params.com_offset[1] = offset
+    state = _random_state(1)
+    world.set_state(np.arange(3), np.repeat(pack_state(state), 3, axis=0))
+    before, bodies = world.state.copy(), world.bodies.copy()
+    world.set_env_params(np.arange(2), params.to_array())
+    assert [k for k, _ in world._rebuilds] == [1]
+    assert world.bodies[0] == bodies[0] and world.bodies[2] == bodies[2]
+    np.testing.assert_allclose(world.state, before, rtol=0, atol=1e-12)
+    (nominal, frames), (moved, moved_frames) = _dynamics(world, 0), _dynamics(world, 1)
+    np.testing.assert_allclose(moved_frames, frames, rtol=0, atol=1e-12)
+    trunk = ROBOT.trunk_mass - 0.001 + 0.3  # PyBullet's trunk link, with the added mass
+    assert nominal[0][0] == pytest.approx(trunk, abs=1e-12) and nominal[0][1] == 0.5 / 0.8
+    assert moved[1:] == nominal[1:] and moved[0][4] == nominal[0][4]  # rotation Q too
+    assert moved[0][:3] == nominal[0][:3] and moved[0][5:] == nominal[0][5:]
+    shift = np.subtract(moved[0][3], nominal[0][3])
+    np.testing.assert_allclose(shift, offset * (trunk + 0.001) / trunk, rtol=0, atol=1e-15)
 
 
 def test_excluded_collision_pairs_are_mujocos(world):

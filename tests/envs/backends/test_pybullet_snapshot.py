@@ -8,6 +8,7 @@ import pytest
 
 from quadmimic.assets.robot.a1 import NOMINAL_POSE
 from quadmimic.envs.backends import create_backend, pybullet_snapshot
+from quadmimic.envs.backends.base import EnvParams
 from quadmimic.envs.state import pack_state
 from tests.envs.backends.backend_params import backend_params
 from tests.envs.backends.test_pybullet_backend import _standing
@@ -141,10 +142,77 @@ def test_robots_rebuilt_before_the_snapshot_are_rebuilt_on_restore():
     assert all(np.array_equal(a, b) for a, b in zip(later, again, strict=True))
     other = _backend(1)
     try:
-        other._world._load_robot(2)  # a history the saved one does not start with
-        assert other.load_physics_snapshot(snapshot) is False
+        other._world._load_robot(2)  # a history the saved one does not start with: built anew
+        assert other.load_physics_snapshot(snapshot) is True
+        again = _run(other, targets[30:])
     finally:
         other.close()
+    assert all(np.array_equal(a, b) for a, b in zip(later, again, strict=True))
+
+
+def _offsets(moved: dict[int, list[float]]) -> EnvParams:
+    params = EnvParams.nominal(NUM_ENVS, 0.8)
+    params.added_mass[3] = 0.4
+    for env, offset in moved.items():
+        params.com_offset[env] = offset
+    return params
+
+
+@pytest.mark.parametrize("threads", [1, 2], ids=["in_process", "two_workers"])
+def test_a_world_with_com_offsets_restores_bit_for_bit(threads):
+    """CoM rebuilds (offsets given, changed and taken back) are replayed with their shifts. A
+    backend given the same parameters first, as a resumed env is (which rebuilds its own
+    robots for them, so its world is built anew), steps exactly as the saved one; one whose
+    robots have other CoMs refuses the snapshot."""
+    targets = _targets(50)
+    params = _offsets({1: [0.03, -0.01, 0.0], 3: [-0.02, 0.0, 0.01]})
+    saver = _backend(threads)
+    saver.set_env_params(np.arange(NUM_ENVS), _offsets({2: [0.01, 0.01, 0.01]}))
+    _run(saver, targets[:10])
+    saver.set_env_params(np.arange(NUM_ENVS), params)  # env 2 back to 0, envs 1 and 3 moved
+    _run(saver, targets[10:30])
+    snapshot = saver.physics_snapshot()
+    later = _run(saver, targets[30:])
+    saver.close()
+    fresh = _backend(threads)
+    try:
+        fresh.set_env_params(np.arange(NUM_ENVS), params)
+        assert fresh.load_physics_snapshot(snapshot) is True
+        again = _run(fresh, targets[30:])
+    finally:
+        fresh.close()
+    assert all(np.array_equal(a, b) for a, b in zip(later, again, strict=True))
+    other = _backend(threads)
+    try:
+        other.set_env_params(np.arange(NUM_ENVS), _offsets({1: [0.03, -0.01, 0.0]}))
+        before = pack_state(other.get_state())
+        assert other.load_physics_snapshot(snapshot) is False
+        if threads == 1:  # workers: the shards that could restore did (the caller sets states)
+            np.testing.assert_array_equal(pack_state(other.get_state()), before)
+    finally:
+        other.close()
+
+
+def test_a_snapshot_of_the_older_layout_is_refused_untouched(monkeypatch):
+    """A world blob without the layout's first word (before rebuilds carried CoM shifts) is
+    authenticated but not parsed: the caller resumes from the saved states."""
+    saver = _backend(1)
+    _run(saver, _targets(5))
+    (blob,) = pybullet_snapshot.unpack(saver.physics_snapshot(), 1)
+    saver.close()
+    world = pybullet_snapshot.unpack_world(blob, NUM_ENVS)
+    legacy = np.concatenate([[0], world.bodies]).astype("<i8").tobytes()  # count, body ids
+    legacy += world.poisoned.astype(np.uint8).tobytes() + world.world
+    parsed = []
+    monkeypatch.setattr(pybullet_snapshot, "restore_world", lambda *args: parsed.append(args))
+    fresh = _backend(1)
+    try:
+        before = pack_state(fresh.get_state())
+        assert fresh.load_physics_snapshot(pybullet_snapshot.pack([legacy])) is False
+        np.testing.assert_array_equal(pack_state(fresh.get_state()), before)
+    finally:
+        fresh.close()
+    assert parsed == []
 
 
 def test_the_key_is_private_and_stable(tmp_path, monkeypatch):
