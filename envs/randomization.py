@@ -60,9 +60,11 @@ class RandomizationConfig:
     com_offset_range: tuple[float, ...] | None = field(
         default=None, metadata=_range(-0.1, 0.1, "m: the trunk is 0.27 m long")
     )
-    """Shift of the trunk's centre of mass (m), drawn per axis (x, y, z) from this range.
-    MuJoCo only: PyBullet cannot move a link's inertial frame (``changeDynamics`` has no such
-    argument), and its backend refuses a non-zero offset rather than ignore it."""
+    """Shift of the trunk's centre of mass (m, trunk frame), drawn per axis (x, y, z) from
+    this range; mass and inertia about the centre of mass are kept. Both backends: PyBullet
+    cannot move a link's inertial frame (``changeDynamics`` has no such argument), so it
+    rebuilds the env's robot from a URDF with the trunk's CoM moved whenever the draw changes
+    (about 10 ms per reset, :mod:`~quadmimic.envs.backends.pybullet_com`)."""
     kp_scale_range: tuple[float, ...] | None = field(
         default=None, metadata=_range(0.0, 10.0, "x sim.kp", lo_open=True)
     )
@@ -131,9 +133,10 @@ RANDOMIZED: Mapping[str, Any] = MappingProxyType(
         "task.randomization.friction_range": (0.4, 1.25),
         # legged_gym's ±1 kg on the base: a payload of a fifth of the A1's trunk.
         "task.randomization.added_mass_range": (-1.0, 1.0),
-        # No CoM shift: PyBullet cannot move a link's inertial frame, and the recipe must
-        # train on both engines. On MuJoCo, legged-robot work shifts it 2–5 cm (Walk These
-        # Ways, mjlab's velocity task): add task.randomization.com_offset_range=[-0.03,0.03].
+        # No CoM shift: the recipe was fixed (and its runs made) while PyBullet could not
+        # move one, and on PyBullet each new draw rebuilds the robot (~10 ms a reset).
+        # Legged-robot work shifts it 2–5 cm (Walk These Ways, mjlab's velocity task): add
+        # task.randomization.com_offset_range=[-0.03,0.03] (either backend).
         # ±10 % on the gains: the servo's gains are set in firmware, but its delivered
         # stiffness depends on temperature and gearbox friction (RMA, legged_gym).
         "task.randomization.kp_scale_range": (0.9, 1.1),
