@@ -11,6 +11,11 @@ One run measures, in interleaved rounds so machine noise hits all alike:
 - the speed-up at the largest N from the configured parallelism (MuJoCo: threads; PyBullet:
   worker processes) over one thread / one in-process client.
 Reported numbers are medians over rounds; ratios are medians of per-round ratios.
+
+The warp backend has no single-core limit: its raw rate is ``mujoco_warp.step`` of all the
+largest N worlds on its device (world steps/s), the contact kernel included and no host copy,
+so the ratio says what the host-side task and the copies cost. Its parallelism is the worlds
+of one launch: there is no one-thread run to compare, and no ratio target.
 """
 
 from __future__ import annotations
@@ -31,7 +36,7 @@ TARGET_N = 32
 TARGET_RATIO = 0.75
 
 
-def _raw_mujoco_rate(config: TaskConfig, seconds: float) -> float:
+def _raw_mujoco_rate(config: TaskConfig, seconds: float, num_envs: int) -> float:
     import mujoco
 
     from quadmimic.assets.robot.kinematics import standing_height
@@ -54,7 +59,7 @@ def _raw_mujoco_rate(config: TaskConfig, seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def _raw_pybullet_rate(config: TaskConfig, seconds: float) -> float:
+def _raw_pybullet_rate(config: TaskConfig, seconds: float, num_envs: int) -> float:
     import pybullet as p
 
     from quadmimic.assets.robot.model import load_robot
@@ -86,6 +91,31 @@ def _raw_pybullet_rate(config: TaskConfig, seconds: float) -> float:
         world.close()
 
 
+def _raw_warp_rate(config: TaskConfig, seconds: float, num_envs: int) -> float:
+    """World physics steps/s of ``mujoco_warp.step`` on ``num_envs`` worlds (the device's)."""
+    import warp as wp
+
+    from quadmimic.assets.robot.kinematics import standing_height
+    from quadmimic.envs.backends.mujoco_model import nominal_qpos, state_of
+    from quadmimic.envs.backends.warp_backend import WarpBackend
+
+    sim = config.sim
+    backend = WarpBackend(num_envs, _backend_params(config))
+    try:
+        qpos = np.tile(nominal_qpos(standing_height(), NOMINAL_POSE), (num_envs, 1))
+        backend.set_state(np.arange(num_envs), state_of(qpos, np.zeros((num_envs, 18))))
+        backend.step(np.tile(NOMINAL_POSE, (num_envs, 1)))  # compiles (and captures) first
+        steps, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            with wp.ScopedDevice(backend.device):
+                backend._substeps()
+            wp.synchronize_device(backend.device)
+            steps += sim.substeps * num_envs
+        return steps / (time.perf_counter() - start)
+    finally:
+        backend.close()
+
+
 def _backend_params(config: TaskConfig):
     from quadmimic.envs.backends import BackendParams
 
@@ -96,7 +126,9 @@ def _backend_params(config: TaskConfig):
 RAW_ENGINES = {
     "mujoco": (_raw_mujoco_rate, "mj_step", "threads"),
     "pybullet": (_raw_pybullet_rate, "stepSimulation + PD torque per substep", "processes"),
+    "warp": (_raw_warp_rate, "mujoco_warp.step of all worlds", "worlds"),
 }
+SINGLE_ENGINE = ("mujoco", "pybullet")  # backends whose raw rate is one robot on one core
 
 
 class _TimedBackend:
@@ -153,14 +185,16 @@ def run(
         n: make("a1_imitation", motions, num_envs=n, backend=backend, config=config, seed=0)
         for n in num_envs
     }
-    single = make(
-        "a1_imitation",
-        motions,
-        num_envs=largest,
-        backend=backend,
-        seed=0,
-        config=override(config, {"sim.num_threads": 1}),
-    )
+    single = None
+    if backend in SINGLE_ENGINE:
+        single = make(
+            "a1_imitation",
+            motions,
+            num_envs=largest,
+            backend=backend,
+            seed=0,
+            config=override(config, {"sim.num_threads": 1}),
+        )
     raw_rates, rates, shares, ratios, single_rates = (
         [],
         {n: [] for n in num_envs},
@@ -172,19 +206,23 @@ def run(
     parallel_count = getattr(envs[largest].backend, "num_workers", None) or min(
         config.sim.num_threads, largest
     )
+    if single is None:
+        parallel_count = largest
     try:
         for _ in range(repeats):
-            raw = raw_rate(config, seconds) / substeps
+            raw = raw_rate(config, seconds, largest) / substeps
             raw_rates.append(raw)
             for n, env in envs.items():
                 rate, share = _env_rate(env, seconds)
                 rates[n].append(rate)
                 shares[n].append(share)
                 ratios[n].append(rate / raw)
-            single_rates.append(_env_rate(single, seconds)[0])
+            if single is not None:
+                single_rates.append(_env_rate(single, seconds)[0])
     finally:
         for env in (*envs.values(), single):
-            env.close()
+            if env is not None:
+                env.close()
     raw_median = statistics.median(raw_rates)
     per_n = {
         str(n): {
@@ -195,9 +233,12 @@ def run(
         }
         for n in num_envs
     }
-    speedup = statistics.median(r / s for r, s in zip(rates[largest], single_rates, strict=True))
+    speedup = None
+    if single_rates:
+        pairs = zip(rates[largest], single_rates, strict=True)
+        speedup = round(statistics.median(r / s for r, s in pairs), 3)
     target_met = None
-    if str(TARGET_N) in per_n:
+    if str(TARGET_N) in per_n and backend in SINGLE_ENGINE:
         target_met = per_n[str(TARGET_N)]["ratio"] >= TARGET_RATIO
     result = {
         "backend": backend,
@@ -211,11 +252,15 @@ def run(
         "raw_steps_per_s": round(raw_median, 1),
         "num_envs": per_n,
         "parallelism": {"unit": parallel_unit, "count": parallel_count, "num_envs": largest},
-        "second_core_speedup": {"num_envs": largest, "ratio": round(speedup, 3)},
+        "second_core_speedup": {"num_envs": largest, "ratio": speedup},
         "target": {"num_envs": TARGET_N, "ratio": TARGET_RATIO, "met": target_met},
     }
     if backend == "mujoco":
         result["raw_mj_steps_per_s"] = result["raw_engine_steps_per_s"]  # its first JSON key
+    if backend == "warp":
+        from quadmimic.envs.backends.warp_backend import device_name
+
+        result["device"] = device_name(envs[largest].backend.device)
     return result
 
 
@@ -223,7 +268,8 @@ def render(result: dict[str, Any]) -> str:
     lines = [
         f"backend {result['backend']}: timestep {result['timestep']} s, {result['substeps']} "
         f"substeps per control step, {result['threads']} threads, medians of {result['repeats']}",
-        f"raw {result['raw_engine']} (1 core): {result['raw_engine_steps_per_s']:.0f} steps/s "
+        f"raw {result['raw_engine']} ({result.get('device', '1 core')}): "
+        f"{result['raw_engine_steps_per_s']:.0f} steps/s "
         f"= {result['raw_steps_per_s']:.0f} control steps/s",
         f"{'N':>4} {'env steps/s':>12} {'ratio to raw':>13} {'physics share':>14}",
     ]
@@ -233,10 +279,11 @@ def render(result: dict[str, Any]) -> str:
             f"{row['physics_share']:>14.2f}"
         )
     sc, par = result["second_core_speedup"], result["parallelism"]
-    lines.append(
-        f"speed-up at N={sc['num_envs']} from {par['count']} {par['unit']} over 1: "
-        f"x{sc['ratio']:.2f}"
-    )
+    if sc["ratio"] is not None:
+        lines.append(
+            f"speed-up at N={sc['num_envs']} from {par['count']} {par['unit']} over 1: "
+            f"x{sc['ratio']:.2f}"
+        )
     target = result["target"]
     if target["met"] is not None:
         lines.append(

@@ -54,8 +54,11 @@ BATCHED_FIELDS = (
     "actuator_biasprm",
     "actuator_forcerange",
 )
-CONTACTS_PER_WORLD = 32  # a fallen A1 touches the floor with a dozen geoms at most
-CONSTRAINTS_PER_WORLD = 4 * CONTACTS_PER_WORLD + 24  # pyramidal condim 3, plus joint limits
+# Per-world capacities. MuJoCo C, over 300 random tumbles of 200 steps with random targets,
+# peaked at 40 contacts and 160 constraint rows; Warp drops what does not fit (and prints an
+# overflow warning), so both have room to spare.
+CONTACTS_PER_WORLD = 64
+CONSTRAINTS_PER_WORLD = 256
 SNAPSHOT_WIDTH = 1 + 19 + 18 + 18  # time, qpos, qvel, qacc_warmstart
 
 
@@ -82,12 +85,20 @@ def _flag_bad_contacts(
 def warp_device(name: str | None = None):
     """The Warp device to simulate on: ``name``, else ``$QUADMIMIC_WARP_DEVICE``, else the
     first GPU, else the CPU."""
-    wp.config.quiet = True  # no banner and no line per kernel module loaded
+    wp.config.quiet = True  # no banner
+    wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # nor a line per module
     wp.init()
     name = name or os.environ.get(DEVICE_ENV)
     if name is None:
         name = "cuda:0" if wp.is_cuda_available() else "cpu"
     return wp.get_device(name)
+
+
+def device_name(device) -> str:
+    """What a figure measured on ``device`` must say: the GPU's name, or the CPU."""
+    if device.is_cuda:
+        return f"{device.alias} ({device.name})"
+    return f"{device.alias} (Warp's CPU device)"
 
 
 class WarpBackend:

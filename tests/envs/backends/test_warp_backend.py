@@ -229,3 +229,26 @@ def test_a_nan_state_is_reported_diverged_and_left_finite():
     assert not contacts.bad_contact[1]
     after = sim.get_state()
     assert all(np.isfinite(getattr(after, f)).all() for f in ("base_pos", "joint_vel"))
+
+
+def test_bench_perf_env_prints_the_warp_figures_and_the_device(capsys):
+    import json
+
+    from quadmimic.benchmark.cli import main
+
+    args = ["perf", "env", "--backend", "warp", "--json", "--num-envs", "1", "2"]
+    assert main([*args, "--seconds", "0.2", "--repeats", "1"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["backend"] == "warp" and result["raw_engine"].startswith("mujoco_warp.step")
+    assert "cpu" in result["device"] or "cuda" in result["device"]
+    raw = result["raw_steps_per_s"]
+    assert raw > 0 and result["raw_engine_steps_per_s"] == pytest.approx(10 * raw, rel=1e-2)
+    for n in ("1", "2"):
+        row = result["num_envs"][n]
+        assert row["steps_per_s"] > 0 and 0.0 < row["physics_share"] <= 1.0
+    # No one-thread run to compare and no ratio target: said as such, not made up.
+    assert result["second_core_speedup"]["ratio"] is None and result["target"]["met"] is None
+    assert result["parallelism"] == {"unit": "worlds", "count": 2, "num_envs": 2}
+    assert main([*args[:4], "--num-envs", "1", "--seconds", "0.1", "--repeats", "1"]) == 0
+    printed = capsys.readouterr().out
+    assert f"({result['device']})" in printed and "speed-up" not in printed
