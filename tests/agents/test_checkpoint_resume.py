@@ -78,13 +78,13 @@ def _sb3_restore_episodes(path, model, owner):
     model._last_episode_starts = part["sb3"]["last_episode_starts"]
 
 
-def _sb3_load_policy(checkpoint):
+def _sb3_load_policy(checkpoint, precision="float32"):
     model = PPO.load(checkpoint.path / "model.zip", device="cpu")
     mean = var = None
     if (checkpoint.path / "obs_norm.npz").exists():
         with np.load(checkpoint.path / "obs_norm.npz") as data:
             mean, var = data["mean"].astype(np.float32), data["var"]
-    return deterministic_policy(model, mean, var)
+    return deterministic_policy(model, mean, var, precision=precision)
 
 
 @pytest.fixture(scope="module")

@@ -111,7 +111,7 @@ def test_one_control_step_gives_mujocos_reward_to_float32_physics(motions):
         env.close()
 
 
-def test_a_second_of_the_trot_replayed_stays_within_millimetres_of_mujoco():
+def test_a_second_of_the_trot_replayed_stays_with_mujoco_c():
     """The trot reference's joint angles as PD targets, from its first frame, for 1 s."""
     clip = MotionLibrary([trot_clip()])
     control_dt = 0.02
@@ -131,7 +131,8 @@ def test_a_second_of_the_trot_replayed_stays_within_millimetres_of_mujoco():
     moved = np.linalg.norm(positions["mujoco"][-1] - positions["mujoco"][0])
     assert moved > 0.03, f"the replay should move the robot, moved {moved:.3f} m"
     gap = np.linalg.norm(positions["warp"] - positions["mujoco"], axis=1)
-    assert gap.max() < 0.005, f"base {gap.max() * 1000:.1f} mm from MuJoCo C"
+    # Measured here: 0.0003 mm at most; a wrong gain or friction shows as millimetres.
+    assert gap.max() < 5e-4, f"base {gap.max() * 1000:.4f} mm from MuJoCo C"
 
 
 def test_per_world_parameters_match_mujoco_per_env_models():
@@ -167,7 +168,7 @@ def test_per_world_parameters_match_mujoco_per_env_models():
     nominal = rollout("warp", False)
     effect = np.abs(nominal.base_pos - warp.base_pos).max(axis=1)
     assert effect[0] < 1e-6
-    assert np.all(gap < 3e-3), gap
+    assert np.all(gap < 5e-4), gap
     assert np.all(effect[1:] > 3 * gap[1:]), (effect, gap)
 
 
