@@ -128,42 +128,25 @@ def build_graph(weights: PolicyWeights, observation_size: int, precision: str = 
     if double:
         nodes.append(helper.make_node("Cast", [x], ["obs64"], to=TensorProto.DOUBLE))
         x = "obs64"
-    if weights.obs_mean is not None and double:
+    if weights.obs_mean is not None:
         std = np.sqrt(weights.obs_var + NORM_EPSILON)
         clip = weights.clip_obs
-        nodes += [
-            helper.make_node("Sub", [x, const("obs_mean", weight(weights.obs_mean))], ["c64"]),
-            helper.make_node("Div", ["c64", const("obs_std", std)], ["scaled64"]),
-            helper.make_node(
-                "Clip",
-                [
-                    "scaled64",
-                    const("clip_low", np.array(-clip)),
-                    const("clip_high", np.array(clip)),
-                ],
-                ["normalised"],
-            ),
-        ]
-        x = "normalised"
-    elif weights.obs_mean is not None:
-        std = np.sqrt(weights.obs_var + NORM_EPSILON)
-        clip = weights.clip_obs
-        nodes += [
-            helper.make_node("Sub", [x, const("obs_mean", weights.obs_mean)], ["centred"]),
-            helper.make_node("Cast", ["centred"], ["centred64"], to=TensorProto.DOUBLE),
-            helper.make_node("Div", ["centred64", const("obs_std", std)], ["scaled64"]),
-            helper.make_node(
-                "Clip",
-                [
-                    "scaled64",
-                    const("clip_low", np.array(-clip)),
-                    const("clip_high", np.array(clip)),
-                ],
-                ["clipped64"],
-            ),
-            helper.make_node("Cast", ["clipped64"], ["normalised"], to=TensorProto.FLOAT),
-        ]
-        x = "normalised"
+        # float32: the centring in float32, the scaling and clip in float64 (as torch does
+        # it); float64: all of it in float64, the input already cast.
+        nodes.append(
+            helper.make_node("Sub", [x, const("obs_mean", weight(weights.obs_mean))], ["centred"])
+        )
+        centred = "centred"
+        if not double:
+            nodes.append(helper.make_node("Cast", [centred], ["centred64"], to=TensorProto.DOUBLE))
+            centred = "centred64"
+        nodes.append(helper.make_node("Div", [centred, const("obs_std", std)], ["scaled64"]))
+        bounds = [const("clip_low", np.array(-clip)), const("clip_high", np.array(clip))]
+        nodes.append(helper.make_node("Clip", ["scaled64", *bounds], ["clipped64"]))
+        x = "clipped64"
+        if not double:
+            nodes.append(helper.make_node("Cast", [x], ["normalised"], to=TensorProto.FLOAT))
+            x = "normalised"
     for i, (w, b) in enumerate(weights.layers):
         out = f"linear{i}"
         w_name, b_name = const(f"w{i}", weight(w)), const(f"b{i}", weight(b))
