@@ -56,7 +56,7 @@ def test_eval_at_another_friction_prints_per_type_json(trained, capsys):
 def test_user_errors_exit_2_with_one_line(trained, tmp_path, capsys):
     assert main(["eval", str(tmp_path / "nothing")]) == 2
     assert "no run" in capsys.readouterr().err
-    assert main(["eval", str(trained), "--backend", "warp"]) == 2
+    assert main(["eval", str(trained), "--backend", "isaacgym"]) == 2
     assert "unknown backend" in capsys.readouterr().err
     assert main(["train", "--clips", "trot", "-o", "ppo.epochs=3"]) == 2
     assert "did you mean ppo.n_epochs" in capsys.readouterr().err
