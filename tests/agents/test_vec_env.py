@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from stable_baselines3.common.logger import Logger
 
 from quadmimic.agents.vec_env import ImitationVecEnv
 from quadmimic.envs import make
@@ -35,6 +36,7 @@ def test_sb3_vecenv_autoresets_and_ppo_runs(backend, motions):
     else:
         pytest.fail("no episode ended within its 10-step limit")
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(Logger(None, []))  # SB3's default logger makes a /tmp/SB3-* folder a run
     model.learn(256)
     assert len(model.ep_info_buffer) > 0
     venv.close()
@@ -53,6 +55,7 @@ def test_a_policy_trained_on_one_backend_runs_on_the_others(backend, motions):
         make("a1_imitation", motions, 2, backend=backend, seed=0, overrides=overrides)
     )
     model = PPO("MlpPolicy", train, n_steps=16, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.set_logger(Logger(None, []))
     model.learn(32)
     train.seed(5)
     first = train.reset()
