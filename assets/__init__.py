@@ -6,6 +6,8 @@
   named datasets, retargeting and importers of real motion files, and quality checks;
 - :mod:`quadmimic.assets.storage`: the data directory and the one way files are written
   (atomically) and locked.
+- :mod:`quadmimic.assets.array_ops`: the array library (numpy, or torch for tensors) the
+  kinematics and the task compute with.
 
 Nothing here imports another quadmimic package: the task (``envs``) and everything above it
 read these inputs, never the other way round.

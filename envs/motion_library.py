@@ -5,21 +5,40 @@ The one piece of the reference motions on the step path: clips are made offline
 
 Derived quantities (CoM, rotation matrix, feet by forward kinematics; velocities by finite
 differences) are computed once at construction for every frame of every clip.
+
+:meth:`MotionLibrary.query` takes numpy arrays or torch tensors; for tensors it reads a copy
+of the packed arrays on their device (:meth:`MotionLibrary.tables`, made once per device and
+dtype) and answers with tensors there.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from quadmimic.assets.array_ops import namespace
 from quadmimic.assets.motions.clip import MotionClip, load_clip
 from quadmimic.assets.motions.clipsets import load_clip_set
 from quadmimic.assets.robot.kinematics import forward_kinematics
 from quadmimic.assets.robot.model import RobotDescription, load_robot
 from quadmimic.assets.robot.rotations import quat_slerp, quat_to_matrix, quat_to_rotvec_delta
 from quadmimic.envs.state import MotionState
+
+
+@dataclass(frozen=True, eq=False)
+class LibraryTables:
+    """What :meth:`MotionLibrary.query` reads, as arrays of one library and device."""
+
+    fps: Any  # (C,) floats
+    num_frames: Any  # (C,) int64
+    start: Any  # (C,) int64: row of each clip's first frame
+    duration: Any  # (C,) floats (s)
+    base_quat: Any  # (F, 4) floats
+    linear: Any  # (F, 48) floats: everything that interpolates linearly
 
 
 class MotionLibrary:
@@ -62,6 +81,7 @@ class MotionLibrary:
             ],
             axis=1,
         )
+        self._tables: dict[tuple[str, Any], LibraryTables] = {}
 
     @classmethod
     def from_files(cls, paths: Sequence[str | Path]) -> MotionLibrary:
@@ -82,24 +102,49 @@ class MotionLibrary:
         except ValueError:
             raise KeyError(f"no clip named {name!r} (have {len(self.names)} clips)") from None
 
+    def tables(self, xp: Any = np) -> LibraryTables:
+        """The packed arrays as namespace ``xp`` computes with them: numpy's own arrays for
+        ``numpy``; for a torch namespace, copies on its device in its dtype, made once."""
+        if xp is np:
+            return LibraryTables(
+                self.fps, self.num_frames, self.start, self.duration, self.base_quat, self._linear
+            )
+        key = (str(xp.device), xp.dtype)
+        if key not in self._tables:
+            self._tables[key] = LibraryTables(
+                xp.asarray(self.fps, dtype=float),
+                xp.asarray(self.num_frames, dtype=np.int64),
+                xp.asarray(self.start, dtype=np.int64),
+                xp.asarray(self.duration, dtype=float),
+                xp.asarray(self.base_quat, dtype=float),
+                xp.asarray(self._linear, dtype=float),
+            )
+        return self._tables[key]
+
     def query(self, clip_ids: np.ndarray, times: np.ndarray) -> MotionState:
-        """Interpolated reference at ``times`` (s) of ``clip_ids``; both of shape (B,)."""
-        clip_ids = np.asarray(clip_ids)
-        frames = np.clip(
-            np.asarray(times, dtype=float) * self.fps[clip_ids], 0.0, self.num_frames[clip_ids] - 1
+        """Interpolated reference at ``times`` (s) of ``clip_ids``; both of shape (B,).
+
+        Numpy arrays give numpy arrays; torch tensors give tensors on their device, in the
+        dtype of ``times`` (torch's default float dtype if ``times`` are not floats).
+        """
+        xp = namespace(clip_ids, times)
+        lib = self.tables(xp)
+        clip_ids = xp.asarray(clip_ids)
+        frames = xp.clip(
+            xp.asarray(times, dtype=float) * lib.fps[clip_ids], 0.0, lib.num_frames[clip_ids] - 1
         )
-        nearest = np.round(frames)
+        nearest = xp.round(frames)
         # A time on a frame should return that frame exactly, despite t * fps rounding error.
-        frames = np.where(np.abs(frames - nearest) < 1e-9, nearest, frames)
-        last = self.num_frames[clip_ids] - 1
-        low = np.minimum(np.floor(frames), np.maximum(last - 1, 0)).astype(np.int64)
+        frames = xp.where(xp.abs(frames - nearest) < 1e-9, nearest, frames)
+        last = lib.num_frames[clip_ids] - 1
+        low = xp.astype(xp.minimum(xp.floor(frames), xp.maximum(last - 1, 0)), xp.int64)
         alpha = frames - low
-        high = np.minimum(low + 1, last)
-        i0 = self.start[clip_ids] + low
-        i1 = self.start[clip_ids] + high
-        lo = self._linear[i0]
-        v = lo + (self._linear[i1] - lo) * alpha[:, None]
-        quat = quat_slerp(self.base_quat[i0], self.base_quat[i1], alpha)
+        high = xp.minimum(low + 1, last)
+        i0 = lib.start[clip_ids] + low
+        i1 = lib.start[clip_ids] + high
+        lo = lib.linear[i0]
+        v = lo + (lib.linear[i1] - lo) * alpha[:, None]
+        quat = quat_slerp(lib.base_quat[i0], lib.base_quat[i1], alpha)
         return MotionState(
             base_pos=v[:, 0:3],
             base_quat=quat,

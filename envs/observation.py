@@ -14,6 +14,9 @@ ref[k]     24     for each reference offset k: joint angles 12, rotation matrix 
 
 :data:`ROBOT_FIELDS` and :data:`REFERENCE_FIELDS` are the one source of this order: the
 layout's slices and the vector itself are both built from them.
+
+:func:`observation` takes numpy arrays or torch tensors (:mod:`quadmimic.assets.array_ops`)
+and returns the same kind, on the inputs' device, in float32.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadmimic.assets.array_ops import namespace
 from quadmimic.envs.state import MotionState, SimState
 from quadmimic.envs.task import RobotFeatures
 
@@ -69,9 +73,10 @@ class ObservationLayout:
 
 def heading_rotation(base_rot: np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotation about z by the yaw of each base rotation (its heading frame)."""
-    yaw = np.arctan2(base_rot[:, 1, 0], base_rot[:, 0, 0])
-    c, s = np.cos(yaw), np.sin(yaw)
-    out = np.zeros((len(yaw), 3, 3))
+    xp = namespace(base_rot)
+    yaw = xp.arctan2(base_rot[:, 1, 0], base_rot[:, 0, 0])
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    out = xp.zeros((len(yaw), 3, 3))
     out[:, 0, 0], out[:, 0, 1], out[:, 1, 0], out[:, 1, 1] = c, -s, s, c
     out[:, 2, 2] = 1.0
     return out
@@ -88,6 +93,7 @@ def observation(
     ``frame="heading"`` keeps the layout and expresses its positions, rotations and the CoM
     velocity in the robot's heading frame (see ``TaskConfig.observation_frame``).
     """
+    xp = namespace(state.joint_pos, features.kin.com, window.com)
     n = state.base_pos.shape[0]
     robot = {
         "com": features.kin.com,
@@ -101,14 +107,14 @@ def observation(
     if frame == "heading":
         com = robot["com"]
         k = len(window.com) // n
-        to_heading = np.swapaxes(heading_rotation(robot["base_rot"]), 1, 2)  # world -> heading
-        per_ref = np.repeat(to_heading, k, axis=0)
+        to_heading = xp.swapaxes(heading_rotation(robot["base_rot"]), 1, 2)  # world -> heading
+        per_ref = xp.repeat(to_heading, k, axis=0)
         reference["base_rot"] = per_ref @ window.base_rot
-        reference["com"] = np.einsum("nij,nj->ni", per_ref, window.com - np.repeat(com, k, axis=0))
+        reference["com"] = xp.einsum("nij,nj->ni", per_ref, window.com - xp.repeat(com, k, axis=0))
         robot["base_rot"] = to_heading @ robot["base_rot"]
-        robot["com_vel"] = np.einsum("nij,nj->ni", to_heading, robot["com_vel"])
-        robot["com"] = np.stack([np.zeros(n), np.zeros(n), com[:, 2]], axis=1)
-    robot_part = np.concatenate([robot[name].reshape(n, size) for name, size in ROBOT_FIELDS], 1)
+        robot["com_vel"] = xp.einsum("nij,nj->ni", to_heading, robot["com_vel"])
+        robot["com"] = xp.stack([xp.zeros(n), xp.zeros(n), com[:, 2]], axis=1)
+    robot_part = xp.concatenate([robot[name].reshape(n, size) for name, size in ROBOT_FIELDS], 1)
     window_rows = [reference[name].reshape(-1, size) for name, size in REFERENCE_FIELDS]
-    reference_part = np.concatenate(window_rows, axis=1).reshape(n, -1)
-    return np.concatenate([robot_part, reference_part], axis=1).astype(np.float32)
+    reference_part = xp.concatenate(window_rows, axis=1).reshape(n, -1)
+    return xp.astype(xp.concatenate([robot_part, reference_part], axis=1), xp.float32)

@@ -4,6 +4,10 @@ Neutral ground between the backends (which produce :class:`SimState`) and the mo
 library (which answers queries with :class:`MotionState`); neither imports the other.
 Quaternions are wxyz; both base velocities are world-frame (the base angular velocity in the
 body frame, what a gyro reads, is ``R.T @ base_ang_vel``).
+
+The fields are numpy arrays, or torch tensors of one device where the state lives on a GPU
+(:mod:`quadmimic.assets.array_ops`); :meth:`_Batch.take`, :func:`pack_state` and
+:func:`unpack_state` accept both.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from quadmimic.assets.array_ops import namespace
 
 # Layout of one env's row in a packed state (N, STATE_SIZE): the fields of SimState in order.
 STATE_FIELDS = (
@@ -36,9 +42,14 @@ class _Batch:
     """A dataclass of arrays whose first axis is the batch."""
 
     def take(self, rows: Any):
-        """The same state for the given rows (indices, a mask or a slice)."""
+        """The same state for the given rows (indices, a mask or a slice); numpy indices or
+        masks also select rows of tensors, on the tensors' device."""
         cls = type(self)
-        return cls(*(getattr(self, f.name)[rows] for f in dataclasses.fields(self)))
+        values = [getattr(self, f.name) for f in dataclasses.fields(self)]
+        xp = namespace(values[0])
+        if xp is not np and isinstance(rows, (np.ndarray, list)):
+            rows = xp.asarray(rows)
+        return cls(*(value[rows] for value in values))
 
 
 @dataclass
@@ -74,14 +85,19 @@ class MotionState(_Batch):
 
 def pack_state(state: SimState) -> np.ndarray:
     """(N, STATE_SIZE) float64 rows of a SimState, fields in STATE_FIELDS order."""
-    return np.concatenate(
-        [np.asarray(getattr(state, name), dtype=np.float64) for name, _ in STATE_FIELDS], axis=1
+    xp = namespace(state.base_pos)
+    return xp.concatenate(
+        [xp.asarray(getattr(state, name), dtype=xp.float64) for name, _ in STATE_FIELDS], axis=1
     )
 
 
 def unpack_state(rows: np.ndarray) -> SimState:
     """A SimState with copies of the fields of (N, STATE_SIZE) rows."""
-    return SimState(*(rows[:, STATE_SLICES[name]].copy() for name, _ in STATE_FIELDS))
+    return SimState(*(_copy(rows[:, STATE_SLICES[name]]) for name, _ in STATE_FIELDS))
+
+
+def _copy(array):
+    return array.copy() if isinstance(array, np.ndarray) else array.clone()
 
 
 def check_saved_arrays(

@@ -1,8 +1,11 @@
-"""Batched forward kinematics of the A1 in numpy, from the URDF parameters.
+"""Batched forward kinematics of the A1, from the URDF parameters.
 
 One implementation serves the reference clips (derived CoM / feet per frame), the motion
 generator and every simulator backend (observations and rewards are computed from the
 generalized state), so the task sees the same quantities whichever engine produced the state.
+:func:`forward_kinematics`, :func:`com_velocity` and :func:`trunk_corners` take numpy arrays
+or torch tensors (any device, float32 or float64) and compute with the inputs' library
+(:mod:`quadmimic.assets.array_ops`); the robot's tables follow the inputs to their device.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadmimic.assets.array_ops import constant, namespace
 from quadmimic.assets.robot.a1 import NOMINAL_POSE, TRUNK_CORNERS
 from quadmimic.assets.robot.model import RobotDescription, load_robot
 from quadmimic.assets.robot.rotations import cross, quat_to_matrix, skew
@@ -21,7 +25,7 @@ IDENTITY_QUAT = np.array([1.0, 0.0, 0.0, 0.0])
 
 @dataclass(frozen=True, eq=False)
 class Kinematics:
-    """FK results for a batch of N states."""
+    """FK results for a batch of N states (numpy arrays or tensors, as the inputs were)."""
 
     base_rot: np.ndarray  # (N, 3, 3)
     com: np.ndarray  # (N, 3) whole-robot centre of mass, world frame
@@ -39,36 +43,42 @@ def _axis_tables(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray]:
 
 def _rotations(k: np.ndarray, k_sq: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rodrigues with precomputed K and K²: (4, 3, 3) each, angle (N, 4) -> (N, 4, 3, 3)."""
-    s = np.sin(angle)[..., None, None]
-    c = np.cos(angle)[..., None, None]
-    return np.eye(3) + s * k + (1.0 - c) * k_sq
+    xp = namespace(angle, k)
+    s = xp.sin(angle)[..., None, None]
+    c = xp.cos(angle)[..., None, None]
+    return xp.eye(3) + s * k + (1.0 - c) * k_sq
 
 
 def forward_kinematics(
     robot: RobotDescription, base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray
 ) -> Kinematics:
     """FK of N states: base position (N, 3), quaternion wxyz (N, 4), joint angles (N, 12)."""
+    xp = namespace(base_pos, base_quat, joint_pos)
+    # The robot's tables on the inputs' device: the numpy arrays themselves for numpy.
+    joint_origin, joint_frame = constant(xp, robot.joint_origin), constant(xp, robot.joint_frame)
+    joint_axis, link_com = constant(xp, robot.joint_axis), constant(xp, robot.link_com)
     n = base_pos.shape[0]
     base_rot = quat_to_matrix(base_quat)
     q = joint_pos.reshape(n, 4, 3)
-    parent_rot = np.broadcast_to(base_rot[:, None], (n, 4, 3, 3))
-    parent_pos = np.broadcast_to(base_pos[:, None], (n, 4, 3))
-    joint_world = np.empty((n, 4, 3, 3))
-    axis_world = np.empty((n, 4, 3, 3))
-    com_world = np.empty((n, 4, 3, 3))
-    axis_k, axis_k_sq = _axis_tables(robot)
+    parent_rot = xp.broadcast_to(base_rot[:, None], (n, 4, 3, 3))
+    parent_pos = xp.broadcast_to(base_pos[:, None], (n, 4, 3))
+    joint_world = xp.empty((n, 4, 3, 3))
+    axis_world = xp.empty((n, 4, 3, 3))
+    com_world = xp.empty((n, 4, 3, 3))
+    axis_k, axis_k_sq = (constant(xp, table) for table in _axis_tables(robot))
     for level in range(3):
-        pos = parent_pos + np.einsum("nlij,lj->nli", parent_rot, robot.joint_origin[:, level])
-        frame = parent_rot @ robot.joint_frame[None, :, level]
+        pos = parent_pos + xp.einsum("nlij,lj->nli", parent_rot, joint_origin[:, level])
+        frame = parent_rot @ joint_frame[None, :, level]
         rot = frame @ _rotations(axis_k[:, level], axis_k_sq[:, level], q[:, :, level])
         joint_world[:, :, level] = pos
-        axis_world[:, :, level] = np.einsum("nlij,lj->nli", frame, robot.joint_axis[:, level])
-        com_world[:, :, level] = pos + np.einsum("nlij,lj->nli", rot, robot.link_com[:, level])
+        axis_world[:, :, level] = xp.einsum("nlij,lj->nli", frame, joint_axis[:, level])
+        com_world[:, :, level] = pos + xp.einsum("nlij,lj->nli", rot, link_com[:, level])
         parent_rot, parent_pos = rot, pos
-    feet = parent_pos + np.einsum("nlij,lj->nli", parent_rot, robot.foot_offset)
-    trunk_com = base_pos + base_rot @ robot.trunk_com
+    feet = parent_pos + xp.einsum("nlij,lj->nli", parent_rot, constant(xp, robot.foot_offset))
+    trunk_com = base_pos + base_rot @ constant(xp, robot.trunk_com)
     com = (
-        robot.trunk_mass * trunk_com + np.einsum("lk,nlki->ni", robot.link_mass, com_world)
+        robot.trunk_mass * trunk_com
+        + xp.einsum("lk,nlki->ni", constant(xp, robot.link_mass), com_world)
     ) / robot.total_mass
     return Kinematics(base_rot, com, feet, joint_world, axis_world, com_world)
 
@@ -86,11 +96,12 @@ def com_velocity(
     Each joint k of a leg moves the mass below it: its contribution is
     qd_k * a_k x (sum_{i>=k} m_i c_i - (sum_{i>=k} m_i) o_k), summed and divided by the mass.
     """
+    xp = namespace(base_pos, base_lin_vel, base_ang_vel, joint_vel)
     n = base_pos.shape[0]
-    masses = robot.link_mass[None, :, :, None]
+    masses = constant(xp, robot.link_mass)[None, :, :, None]
     weighted = masses * kin.link_com_world
-    below_moment = np.flip(np.cumsum(np.flip(weighted, 2), 2), 2)
-    below_mass = np.flip(np.cumsum(np.flip(masses, 2), 2), 2)
+    below_moment = xp.flip(xp.cumsum(xp.flip(weighted, 2), 2), 2)
+    below_mass = xp.flip(xp.cumsum(xp.flip(masses, 2), 2), 2)
     lever = below_moment - below_mass * kin.joint_pos_world
     joint_term = cross(kin.joint_axis_world, lever) * joint_vel.reshape(n, 4, 3, 1)
     return (
@@ -102,7 +113,10 @@ def com_velocity(
 
 def trunk_corners(kin: Kinematics, base_pos: np.ndarray) -> np.ndarray:
     """World positions (N, 8, 3) of the corners of the trunk's collision box."""
-    return base_pos[:, None, :] + np.einsum("nij,kj->nki", kin.base_rot, TRUNK_CORNERS)
+    xp = namespace(base_pos, kin.base_rot)
+    return base_pos[:, None, :] + xp.einsum(
+        "nij,kj->nki", kin.base_rot, constant(xp, TRUNK_CORNERS)
+    )
 
 
 def standing_height(

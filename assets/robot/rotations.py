@@ -1,20 +1,30 @@
-"""Batched rotation helpers. Quaternions are scalar-first (w, x, y, z), as in MuJoCo."""
+"""Batched rotation helpers. Quaternions are scalar-first (w, x, y, z), as in MuJoCo.
+
+The helpers the task runs per step (:func:`quat_normalize`, :func:`quat_to_matrix`,
+:func:`quat_slerp`, :func:`cross`, :func:`skew`) take numpy arrays or torch tensors and
+compute with the inputs' library (:mod:`quadmimic.assets.array_ops`); the others, used
+offline, are numpy only.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
+from quadmimic.assets.array_ops import namespace
+
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternions with a non-negative scalar part (one representative per rotation)."""
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., :1] < 0.0, -q, q)
+    xp = namespace(q)
+    q = q / xp.linalg.norm(q, axis=-1, keepdims=True)
+    return xp.where(q[..., :1] < 0.0, -q, q)
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """(..., 4) unit quaternions -> (..., 3, 3) rotation matrices."""
+    xp = namespace(q)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    out = np.empty((*q.shape[:-1], 3, 3))
+    out = xp.empty((*q.shape[:-1], 3, 3))
     out[..., 0, 0] = 1 - 2 * (y * y + z * z)
     out[..., 0, 1] = 2 * (x * y - w * z)
     out[..., 0, 2] = 2 * (x * z + w * y)
@@ -44,7 +54,8 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis (numpy's np.cross costs several times more here)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    xp = namespace(a, b)
+    out = xp.empty(np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
     out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
     out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
@@ -69,16 +80,17 @@ def quat_from_yaw(yaw: np.ndarray) -> np.ndarray:
 
 def quat_slerp(q0: np.ndarray, q1: np.ndarray, alpha: np.ndarray) -> np.ndarray:
     """Spherical interpolation along the shorter arc; alpha has shape (...,)."""
-    alpha = np.asarray(alpha, dtype=float)[..., None]
-    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
-    q1 = np.where(dot < 0.0, -q1, q1)
-    dot = np.abs(dot)
+    xp = namespace(q0, q1, alpha)
+    alpha = xp.asarray(alpha, dtype=float)[..., None]
+    dot = xp.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = xp.where(dot < 0.0, -q1, q1)
+    dot = xp.abs(dot)
     # Nearly parallel quaternions: sin(theta) -> 0, so lerp is both exact enough and stable.
     near = dot > 0.9995
-    theta = np.arccos(np.clip(dot, -1.0, 1.0))
-    sin_theta = np.where(near, 1.0, np.sin(theta))
-    w0 = np.where(near, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / sin_theta)
-    w1 = np.where(near, alpha, np.sin(alpha * theta) / sin_theta)
+    theta = xp.arccos(xp.clip(dot, -1.0, 1.0))
+    sin_theta = xp.where(near, 1.0, xp.sin(theta))
+    w0 = xp.where(near, 1.0 - alpha, xp.sin((1.0 - alpha) * theta) / sin_theta)
+    w1 = xp.where(near, alpha, xp.sin(alpha * theta) / sin_theta)
     return quat_normalize(w0 * q0 + w1 * q1)
 
 
@@ -117,10 +129,11 @@ def rpy_to_matrix(rpy: np.ndarray) -> np.ndarray:
 
 def skew(v: np.ndarray) -> np.ndarray:
     """(..., 3) vectors -> (..., 3, 3) cross-product matrices: ``skew(v) @ u == v x u``."""
+    xp = namespace(v)
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    zero = np.zeros_like(x)
-    return np.stack(
-        [np.stack([zero, -z, y], -1), np.stack([z, zero, -x], -1), np.stack([-y, x, zero], -1)],
+    zero = xp.zeros_like(x)
+    return xp.stack(
+        [xp.stack([zero, -z, y], -1), xp.stack([z, zero, -x], -1), xp.stack([-y, x, zero], -1)],
         axis=-2,
     )
 

@@ -11,8 +11,9 @@ CUDA graph and replayed.
 
 Warp computes in float32: the same state gives the MuJoCo backend's step to float32 rounding,
 and a rollout stays within millimetres of it (tests/envs/backends/test_warp_backend.py).
-This backend hands the task numpy arrays (one host copy of the batch per control step); the
-task itself still runs on the host.
+This backend hands the task numpy arrays (one host copy of the batch per control step);
+:meth:`WarpBackend.state_tensors` gives the same state as torch tensors on the device, which
+the task also computes with, without the copy.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ import os
 import numpy as np
 import warp as wp
 
+from quadmimic.assets.array_ops import namespace
+from quadmimic.assets.robot.rotations import quat_to_matrix
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
 from quadmimic.envs.backends.mujoco_model import (
     SENSOR_FLOOR_ALL,
@@ -167,6 +170,24 @@ class WarpBackend:
 
     def get_state(self) -> SimState:
         return state_of(self.d.qpos.numpy(), self.d.qvel.numpy())
+
+    def state_tensors(self) -> SimState:
+        """:meth:`get_state` as float32 torch tensors on the Warp device, no host copy (needs
+        torch). All fields but the angular velocity are views of the device arrays: the next
+        step or ``set_state`` changes them, so clone what must outlive it."""
+        qpos, qvel = wp.to_torch(self.d.qpos), wp.to_torch(self.d.qvel)
+        xp = namespace(qpos)
+        # MuJoCo's free joint keeps the angular velocity in the body frame; the task's is
+        # world-frame (as state_of makes it).
+        rot = quat_to_matrix(qpos[:, 3:7])
+        return SimState(
+            base_pos=qpos[:, :3],
+            base_quat=qpos[:, 3:7],
+            joint_pos=qpos[:, 7:],
+            base_lin_vel=qvel[:, :3],
+            base_ang_vel=xp.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
+            joint_vel=qvel[:, 6:],
+        )
 
     def physics_snapshot(self) -> np.ndarray:
         """(N, 56) float64: every world's time, qpos, qvel and solver warm start, the whole of
