@@ -28,6 +28,7 @@ from quadmimic.envs.task import (  # noqa: E402
     robot_features,
     tracking_errors,
 )
+from tests.envs.random_states import random_states  # noqa: E402
 
 DEVICES = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
 DTYPES = [torch.float64, torch.float32]
@@ -97,16 +98,7 @@ def _tracking_states(motions, n=64, seed=1):
 
 
 def _random_states(n=64, seed=2):
-    rng = np.random.default_rng(seed)
-    quat = rng.normal(size=(n, 4))
-    return SimState(
-        rng.normal(0.0, 0.3, (n, 3)) + np.array([0.0, 0.0, 0.3]),
-        quat / np.linalg.norm(quat, axis=1, keepdims=True),
-        NOMINAL_POSE + rng.normal(0.0, 0.5, (n, 12)),
-        rng.normal(0.0, 0.5, (n, 3)),
-        rng.normal(0.0, 1.0, (n, 3)),
-        rng.normal(0.0, 3.0, (n, 12)),
-    )
+    return random_states(n, seed, height=0.3, joint_spread=0.5, ang_vel=1.0, joint_vel=3.0)
 
 
 @on_devices

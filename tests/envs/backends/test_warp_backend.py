@@ -24,22 +24,10 @@ from quadmimic.envs.observation import observation
 from quadmimic.envs.state import SimState
 from quadmimic.envs.task import query_window, reward_terms, robot_features
 from tests.envs.backends.backend_params import backend_params
+from tests.envs.random_states import random_states
 
 # float32 of a state, as the task computes with it: position-like values of order 1.
 FLOAT32 = 1e-6
-
-
-def _random_states(n: int, seed: int = 0) -> SimState:
-    rng = np.random.default_rng(seed)
-    quat = rng.normal(size=(n, 4))
-    return SimState(
-        rng.normal(0.0, 0.3, (n, 3)) + np.array([0.0, 0.0, 0.6]),
-        quat / np.linalg.norm(quat, axis=1, keepdims=True),
-        NOMINAL_POSE + rng.normal(0.0, 0.3, (n, 12)),
-        rng.normal(0.0, 0.5, (n, 3)),
-        rng.normal(0.0, 0.5, (n, 3)),
-        rng.normal(0.0, 1.0, (n, 12)),
-    )
 
 
 def test_it_is_registered_but_not_a_second_engine():
@@ -49,14 +37,14 @@ def test_it_is_registered_but_not_a_second_engine():
 
 def test_state_round_trip_is_float32_exact():
     warp = create_backend("warp", 5, backend_params())
-    state = _random_states(5)
+    state = random_states(5)
     warp.set_state(np.arange(5), state)
     back = warp.get_state()
     for name in ("base_pos", "base_quat", "joint_pos", "base_lin_vel", "joint_vel"):
         np.testing.assert_allclose(getattr(back, name), getattr(state, name), atol=FLOAT32)
     np.testing.assert_allclose(back.base_ang_vel, state.base_ang_vel, atol=1e-5)
     # set_state on some worlds leaves the others alone.
-    other = _random_states(2, seed=1)
+    other = random_states(2, seed=1)
     warp.set_state(np.array([1, 3]), other)
     after = warp.get_state()
     np.testing.assert_array_equal(after.joint_pos[[0, 2, 4]], back.joint_pos[[0, 2, 4]])
@@ -145,7 +133,7 @@ def test_per_world_parameters_match_mujoco_per_env_models():
     params.kp_scale[:] = [1.0, 1.2, 0.8]
     params.motor_strength[:] = [1.0, 0.9, 1.1]
     rng = np.random.default_rng(2)
-    start = _random_states(n, seed=4)
+    start = random_states(n, seed=4)
     start.base_pos[:, 2] = 0.5
     start.base_quat[:] = [1.0, 0.0, 0.0, 0.0]
     targets = [NOMINAL_POSE + rng.normal(0.0, 0.2, (n, 12)) for _ in range(25)]
@@ -178,7 +166,7 @@ def test_per_world_friction_changes_sliding_within_one_batch():
     params = EnvParams.nominal(2, 0.8)
     params.friction[:] = [0.3, 1.5]
     sim.set_env_params(np.arange(2), params)
-    start = _random_states(2)
+    start = random_states(2)
     start.base_pos[:] = [0.0, 0.0, 0.3]
     start.base_quat[:] = [1.0, 0.0, 0.0, 0.0]
     start.joint_pos[:] = NOMINAL_POSE
@@ -199,7 +187,7 @@ def test_per_world_friction_changes_sliding_within_one_batch():
 
 def test_snapshot_restores_bit_for_bit_and_rejects_malformed():
     sim = create_backend("warp", 3, backend_params())
-    sim.set_state(np.arange(3), _random_states(3))
+    sim.set_state(np.arange(3), random_states(3))
     rng = np.random.default_rng(0)
     targets = [NOMINAL_POSE + rng.normal(0.0, 0.2, (3, 12)) for _ in range(6)]
     for target in targets[:3]:
@@ -222,7 +210,7 @@ def test_snapshot_restores_bit_for_bit_and_rejects_malformed():
 
 def test_a_nan_state_is_reported_diverged_and_left_finite():
     sim = create_backend("warp", 2, backend_params())
-    state = _random_states(2)
+    state = random_states(2)
     state.joint_vel[1, 0] = np.nan
     sim.set_state(np.arange(2), state)
     contacts = sim.step(np.tile(NOMINAL_POSE, (2, 1)))
