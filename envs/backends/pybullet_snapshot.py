@@ -27,8 +27,9 @@ from quadmimic.assets.storage import secret_key
 
 _MAC_SIZE = 32
 _LENGTH = np.dtype("<u8")
-# First word of a world blob, naming its layout. A blob of the older layout (no CoM shifts in
-# its rebuild list) lacks it and is not restored: that resume starts from the saved states.
+# First word of a world blob, naming its layout. A blob of the older layout (checkpoints from
+# before CoM shifts existed) starts with its rebuild count instead, a small number: it is read
+# as rebuilds without shifts, which is what they were.
 _WORLD_MAGIC = int.from_bytes(b"qmpbwld2", "little")
 
 
@@ -68,6 +69,8 @@ def unpack_world(blob: bytes, num: int) -> WorldBlob | None:
     if len(blob) < 16:
         return None
     magic, count = np.frombuffer(blob, dtype="<i8", count=2).tolist()
+    if magic != _WORLD_MAGIC:
+        return _unpack_unshifted_world(blob, num)
     ints = 8 * (2 + count + num)
     size = ints + 24 * count + num
     if magic != _WORLD_MAGIC or count < 0 or len(blob) <= size:
@@ -79,6 +82,22 @@ def unpack_world(blob: bytes, num: int) -> WorldBlob | None:
         return None
     poisoned = np.frombuffer(blob, dtype=np.uint8, count=num, offset=ints + 24 * count)
     rebuilds = list(zip(envs.tolist(), map(tuple, shifts.tolist()), strict=True))
+    return WorldBlob(rebuilds, bodies.copy(), poisoned.astype(bool), blob[size:])
+
+
+def _unpack_unshifted_world(blob: bytes, num: int) -> WorldBlob | None:
+    """The older layout: int64 rebuild count c, c env ids, the num body ids; num poisoned
+    flags (uint8); the world file. Its rebuilds had no CoM shift."""
+    count = int(np.frombuffer(blob, dtype="<i8", count=1)[0])
+    size = 8 * (1 + count + num) + num if 0 <= count <= len(blob) // 8 else len(blob)
+    if len(blob) <= size:
+        return None
+    head = np.frombuffer(blob, dtype="<i8", count=1 + count + num)
+    envs, bodies = head[1 : 1 + count], head[1 + count :]
+    if np.any((envs < 0) | (envs >= num)):
+        return None
+    poisoned = np.frombuffer(blob, dtype=np.uint8, count=num, offset=size - num)
+    rebuilds = [(k, (0.0, 0.0, 0.0)) for k in envs.tolist()]
     return WorldBlob(rebuilds, bodies.copy(), poisoned.astype(bool), blob[size:])
 
 

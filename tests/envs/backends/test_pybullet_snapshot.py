@@ -193,26 +193,34 @@ def test_a_world_with_com_offsets_restores_bit_for_bit(threads):
         other.close()
 
 
-def test_a_snapshot_of_the_older_layout_is_refused_untouched(monkeypatch):
-    """A world blob without the layout's first word (before rebuilds carried CoM shifts) is
-    authenticated but not parsed: the caller resumes from the saved states."""
+def test_a_snapshot_of_the_older_layout_still_restores_bit_for_bit():
+    """A checkpoint written before rebuilds carried CoM shifts (its world blob starts with the
+    rebuild count, no layout word) resumes exactly: its rebuilds are replayed unshifted."""
+    targets = _targets(40)
     saver = _backend(1)
-    _run(saver, _targets(5))
+    saver._world._load_robot(2)
+    saver.set_state(np.arange(NUM_ENVS), _standing(NUM_ENVS))
+    _run(saver, targets[:20])
     (blob,) = pybullet_snapshot.unpack(saver.physics_snapshot(), 1)
+    later = _run(saver, targets[20:])
     saver.close()
     world = pybullet_snapshot.unpack_world(blob, NUM_ENVS)
-    legacy = np.concatenate([[0], world.bodies]).astype("<i8").tobytes()  # count, body ids
+    assert world.rebuilds == [(2, (0.0, 0.0, 0.0))]
+    # The older layout, as that code wrote it: count, rebuilt envs, body ids, flags, world.
+    legacy = np.concatenate([[1, 2], world.bodies]).astype("<i8").tobytes()
     legacy += world.poisoned.astype(np.uint8).tobytes() + world.world
-    parsed = []
-    monkeypatch.setattr(pybullet_snapshot, "restore_world", lambda *args: parsed.append(args))
+    assert pybullet_snapshot.unpack_world(legacy, NUM_ENVS).rebuilds == world.rebuilds
     fresh = _backend(1)
     try:
-        before = pack_state(fresh.get_state())
-        assert fresh.load_physics_snapshot(pybullet_snapshot.pack([legacy])) is False
-        np.testing.assert_array_equal(pack_state(fresh.get_state()), before)
+        assert fresh.load_physics_snapshot(pybullet_snapshot.pack([legacy])) is True
+        again = _run(fresh, targets[20:])
     finally:
         fresh.close()
-    assert parsed == []
+    assert all(np.array_equal(a, b) for a, b in zip(later, again, strict=True))
+    # A truncated or out-of-range older blob is refused, not parsed.
+    assert pybullet_snapshot.unpack_world(legacy[:40], NUM_ENVS) is None
+    bad = np.concatenate([[1, 9], world.bodies]).astype("<i8").tobytes() + legacy[48:]
+    assert pybullet_snapshot.unpack_world(bad, NUM_ENVS) is None
 
 
 def test_the_key_is_private_and_stable(tmp_path, monkeypatch):
