@@ -25,6 +25,8 @@ import numpy as np
 import warp as wp
 
 from quadmimic.assets.array_ops import namespace
+from quadmimic.assets.robot.a1 import NOMINAL_POSE
+from quadmimic.assets.robot.kinematics import standing_height
 from quadmimic.assets.robot.rotations import quat_to_matrix
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
 from quadmimic.envs.backends.mujoco_model import (
@@ -34,6 +36,7 @@ from quadmimic.envs.backends.mujoco_model import (
     MujocoModelSpec,
     apply_env_params,
     build_model,
+    nominal_qpos,
     qpos_qvel_of,
     sensor_slices,
     state_of,
@@ -58,8 +61,10 @@ BATCHED_FIELDS = (
     "actuator_forcerange",
 )
 # Per-world capacities. MuJoCo C, over 300 random tumbles of 200 steps with random targets,
-# peaked at 40 contacts and 160 constraint rows; Warp drops what does not fit (and prints an
-# overflow warning), so both have room to spare.
+# peaked at 40 contacts and 160 constraint rows; both have room to spare. Warp drops what does
+# not fit and flags the world: step() reports such a world diverged (its physics left out
+# contacts), so the env resets it, as after a NaN. The contact buffer (contacts x worlds) is
+# shared, so its overflow flags every world: whose contacts were dropped is not known.
 CONTACTS_PER_WORLD = 64
 CONSTRAINTS_PER_WORLD = 256
 SNAPSHOT_WIDTH = 1 + 19 + 18 + 18  # time, qpos, qvel, qacc_warmstart
@@ -110,7 +115,14 @@ class WarpBackend:
     name = "warp"
     hidden_state = False  # set_state also clears the solver's warm start of those worlds
 
-    def __init__(self, num_envs: int, params: BackendParams, device: str | None = None):
+    def __init__(
+        self,
+        num_envs: int,
+        params: BackendParams,
+        device: str | None = None,
+        contacts_per_world: int = CONTACTS_PER_WORLD,
+        constraints_per_world: int = CONSTRAINTS_PER_WORLD,
+    ):
         import mujoco
         import mujoco_warp as mjw
 
@@ -138,18 +150,19 @@ class WarpBackend:
         self._feet = [adr[s] for s in SENSOR_FOOT]
         with wp.ScopedDevice(self.device):
             self.m = mjw.put_model(self._host, {f: num_envs for f in BATCHED_FIELDS})
+            # Overflows are read from d.overflow and reported (below), not printed per kernel.
+            self.m.opt.warn_overflow = 0
             self.d = mjw.put_data(
                 self._host,
                 mujoco.MjData(self._host),
                 nworld=num_envs,
-                nconmax=CONTACTS_PER_WORLD,
-                njmax=CONSTRAINTS_PER_WORLD,
+                nconmax=contacts_per_world,
+                njmax=constraints_per_world,
             )
             self._bad = wp.zeros(num_envs, dtype=int)
         self._graph = None
-        rows = np.zeros((num_envs, 19))
-        rows[:, 3] = 1.0
-        self._write(np.arange(num_envs), rows, np.zeros((num_envs, 18)))
+        self._parked = nominal_qpos(standing_height(), NOMINAL_POSE)
+        self._park(np.arange(num_envs))
 
     # -- state -------------------------------------------------------------------------------
     def _write(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -163,6 +176,12 @@ class WarpBackend:
             host = array.numpy()  # a view on the CPU device, a copy on a GPU
             host[env_ids] = rows
             array.assign(host)
+
+    def _park(self, env_ids: np.ndarray) -> None:
+        """Worlds ``env_ids`` standing still in the nominal pose: a finite state clear of the
+        floor, since the worlds share one contact buffer that a robot inside the floor fills."""
+        rows = np.repeat(self._parked[None], len(env_ids), axis=0)
+        self._write(env_ids, rows, np.zeros((len(env_ids), 18)))
 
     def set_state(self, env_ids: np.ndarray, state: SimState) -> None:
         qpos, qvel = qpos_qvel_of(state)
@@ -242,6 +261,7 @@ class WarpBackend:
     # -- stepping ----------------------------------------------------------------------------
     def _substeps(self) -> None:
         self._bad.zero_()
+        self.d.overflow.zero_()  # Warp only ever sets its bits
         for _ in range(self.params.substeps):
             self._mjw.step(self.m, self.d)
             wp.launch(
@@ -267,11 +287,10 @@ class WarpBackend:
         qpos, qvel = self.d.qpos.numpy(), self.d.qvel.numpy()
         diverged = ~(np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1))
         diverged |= np.any(np.abs(np.nan_to_num(qvel)) > self.params.max_joint_speed, axis=1)
+        diverged |= self.d.overflow.numpy() != 0
         if diverged.any():
             # Leave a finite state behind; the env resets these rows before the next step.
-            rows = np.zeros((int(diverged.sum()), 19))
-            rows[:, 3] = 1.0
-            self._write(np.flatnonzero(diverged), rows, np.zeros((len(rows), 18)))
+            self._park(np.flatnonzero(diverged))
         sensors = self.d.sensordata.numpy()
         bad = self._bad.numpy().astype(bool)
         return StepContacts(

@@ -241,3 +241,22 @@ def test_bench_perf_env_prints_the_warp_figures_and_the_device(capsys):
     assert main([*args[:4], "--num-envs", "1", "--seconds", "0.1", "--repeats", "1"]) == 0
     printed = capsys.readouterr().out
     assert f"({result['device']})" in printed and "speed-up" not in printed
+
+
+def test_a_world_that_overflows_its_contacts_is_reported_diverged():
+    """A world with more contacts than there is room for simulates without some of them: it
+    is reported diverged (the env resets it). The contact buffer is shared by the worlds, so an
+    overflow of it flags every world: which world's contacts were dropped is not known."""
+    from quadmimic.envs.backends.warp_backend import WarpBackend
+
+    sim = WarpBackend(2, backend_params(), contacts_per_world=4, constraints_per_world=16)
+    state = random_states(2)
+    state.base_quat[:] = [1.0, 0.0, 0.0, 0.0]
+    state.joint_pos[:] = NOMINAL_POSE
+    state.base_pos[:] = [[0.0, 0.0, 1.0], [0.0, 0.0, 0.05]]  # in the air; trunk in the floor
+    sim.set_state(np.arange(2), state)
+    contacts = sim.step(np.tile(NOMINAL_POSE, (2, 1)))
+    assert contacts.diverged[1]
+    air = state.take(np.array([0, 0]))  # both in the air: the contacts fit again
+    sim.set_state(np.arange(2), air)
+    assert not sim.step(np.tile(NOMINAL_POSE, (2, 1))).diverged.any()
