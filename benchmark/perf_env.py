@@ -43,11 +43,7 @@ def _raw_mujoco_rate(config: TaskConfig, seconds: float, num_envs: int) -> float
     from quadmimic.envs.backends.mujoco_model import MujocoModelSpec, build_model, nominal_qpos
 
     sim = config.sim
-    model = build_model(
-        MujocoModelSpec(
-            sim.timestep, sim.friction, sim.kp, sim.kd, contact_timeconst=sim.contact_timeconst
-        )
-    )
+    model = build_model(MujocoModelSpec.of(sim))
     data = mujoco.MjData(model)
     data.qpos[:] = nominal_qpos(standing_height(), NOMINAL_POSE)
     rng = np.random.default_rng(0)
@@ -95,15 +91,11 @@ def _raw_warp_rate(config: TaskConfig, seconds: float, num_envs: int) -> float:
     """World physics steps/s of ``mujoco_warp.step`` on ``num_envs`` worlds (the device's)."""
     import warp as wp
 
-    from quadmimic.assets.robot.kinematics import standing_height
-    from quadmimic.envs.backends.mujoco_model import nominal_qpos, state_of
     from quadmimic.envs.backends.warp_backend import WarpBackend
 
     sim = config.sim
-    backend = WarpBackend(num_envs, _backend_params(config))
+    backend = WarpBackend(num_envs, _backend_params(config))  # its worlds start standing
     try:
-        qpos = np.tile(nominal_qpos(standing_height(), NOMINAL_POSE), (num_envs, 1))
-        backend.set_state(np.arange(num_envs), state_of(qpos, np.zeros((num_envs, 18))))
         backend.step(np.tile(NOMINAL_POSE, (num_envs, 1)))  # compiles (and captures) first
         steps, start = 0, time.perf_counter()
         while time.perf_counter() - start < seconds:

@@ -18,6 +18,7 @@ from quadmimic.envs.backends.mujoco_model import (
     MujocoModelSpec,
     apply_env_params,
     build_model,
+    diverged_rows,
     qpos_qvel_of,
     sensor_slices,
     state_of,
@@ -40,15 +41,7 @@ class MujocoBackend:
 
         self.num_envs = num_envs
         self.params = params
-        self.model = build_model(
-            MujocoModelSpec(
-                params.timestep,
-                params.friction,
-                params.kp,
-                params.kd,
-                contact_timeconst=params.contact_timeconst,
-            )
-        )
+        self.model = build_model(MujocoModelSpec.of(params))
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         nstate = mujoco.mj_stateSize(self.model, self._spec)
         if nstate != 38:
@@ -131,10 +124,7 @@ class MujocoBackend:
         floor_all = sensors[:, :, self._floor_all]
         feet = sensors[:, :, self._feet]
         bad = np.any((floor_all - feet.sum(axis=2) > 0.5) | (sensors[:, :, self._self] > 0.5), 1)
-        qvel = final[:, _QVEL]
-        diverged = ~np.all(np.isfinite(final), axis=1) | np.any(
-            np.abs(qvel) > self.params.max_joint_speed, axis=1
-        )
+        diverged = diverged_rows(final[:, _QPOS], final[:, _QVEL], self.params.max_joint_speed)
         self._state[:] = final
         if diverged.any():
             # Leave a finite state behind; the env resets these rows before the next step.

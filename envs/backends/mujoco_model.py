@@ -41,6 +41,14 @@ class MujocoModelSpec:
     contact_timeconst: float = 0.005
     """Contact stiffness as MuJoCo's solref time constant; MuJoCo wants it >= 2 x timestep."""
 
+    @classmethod
+    def of(cls, sim) -> MujocoModelSpec:
+        """The model settings of ``sim``: a :class:`~quadmimic.envs.backends.base.
+        BackendParams` or a :class:`~quadmimic.envs.config.SimConfig` (same field names)."""
+        return cls(
+            sim.timestep, sim.friction, sim.kp, sim.kd, contact_timeconst=sim.contact_timeconst
+        )
+
 
 def build_model(params: MujocoModelSpec):
     """Compile an ``MjModel`` of the A1 on a flat floor.
@@ -164,6 +172,14 @@ def state_of(qpos: np.ndarray, qvel: np.ndarray):
         base_ang_vel=np.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
         joint_vel=qvel[:, 6:].copy(),
     )
+
+
+def diverged_rows(qpos: np.ndarray, qvel: np.ndarray, max_joint_speed: float) -> np.ndarray:
+    """(n,) bool: rows whose state is not finite or whose generalized velocity is beyond
+    ``max_joint_speed`` (:class:`~quadmimic.envs.backends.base.BackendParams`): a simulation
+    that diverged, which the env resets."""
+    finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
+    return ~finite | np.any(np.abs(qvel) > max_joint_speed, axis=1)
 
 
 def apply_env_params(model, base, params, i: int, kp: float, kd: float, scratch) -> None:

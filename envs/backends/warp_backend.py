@@ -36,6 +36,7 @@ from quadmimic.envs.backends.mujoco_model import (
     MujocoModelSpec,
     apply_env_params,
     build_model,
+    diverged_rows,
     nominal_qpos,
     qpos_qvel_of,
     sensor_slices,
@@ -130,15 +131,7 @@ class WarpBackend:
         self.num_envs = num_envs
         self.params = params
         self.device = warp_device(device)
-        self.model = build_model(
-            MujocoModelSpec(
-                params.timestep,
-                params.friction,
-                params.kp,
-                params.kd,
-                contact_timeconst=params.contact_timeconst,
-            )
-        )
+        self.model = build_model(MujocoModelSpec.of(params))
         # MuJoCo Warp never auto-resets (and refuses the flag): a NaN world stays NaN and
         # step() reports it, as the MuJoCo backend does with the flag set.
         self._host = copy.copy(self.model)
@@ -284,9 +277,9 @@ class WarpBackend:
                     # The capture ran nothing: the step above was the real one.
                 else:
                     wp.capture_launch(self._graph)
-        qpos, qvel = self.d.qpos.numpy(), self.d.qvel.numpy()
-        diverged = ~(np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1))
-        diverged |= np.any(np.abs(np.nan_to_num(qvel)) > self.params.max_joint_speed, axis=1)
+        diverged = diverged_rows(
+            self.d.qpos.numpy(), self.d.qvel.numpy(), self.params.max_joint_speed
+        )
         diverged |= self.d.overflow.numpy() != 0
         if diverged.any():
             # Leave a finite state behind; the env resets these rows before the next step.
