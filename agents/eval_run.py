@@ -16,6 +16,7 @@ from quadmimic.agents.checkpoint import load_checkpoint, load_policy
 from quadmimic.agents.eval_store import (
     EvalRunResult,
     clips_to_record,
+    conditions_meta,
     disturbance_suffix,
     evaluate_policy,
     store_evaluation,
@@ -66,14 +67,12 @@ def evaluate_run(
     result = evaluate_policy(
         policy, config, motions, backend, friction, record_ids, push, latency_ms
     )
-    disturbed = push > 0 or latency_ms > 0
     meta = {
         "checkpoint": ckpt.iteration,
         "clips": clips,
         "backend": backend,
         "friction": config.task.sim.friction if friction is None else friction,
-        **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
-        **({"precision": precision} if precision != "float32" else {}),
+        **conditions_meta(push, latency_ms, precision),
     }
     return store_evaluation(run, tag, result, meta, motions, record_ids)
 

@@ -50,6 +50,16 @@ def disturbance_suffix(push: float, latency_ms: float, precision: str = "float32
     return suffix + ("-f64" if precision == "float64" else "")
 
 
+def conditions_meta(push: float, latency_ms: float, precision: str = "float32") -> dict:
+    """The summary JSON's entries for the conditions :func:`disturbance_suffix` names (none
+    for an undisturbed float32 evaluation, whose JSON stays as it always was)."""
+    disturbed = push > 0 or latency_ms > 0
+    return {
+        **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
+        **({"precision": precision} if precision != "float32" else {}),
+    }
+
+
 def evaluate_policy(
     policy: Policy,
     config: TrainConfig,

@@ -15,6 +15,7 @@ import numpy as np
 from quadmimic.agents.eval_store import (
     EvalRunResult,
     clips_to_record,
+    conditions_meta,
     disturbance_suffix,
     evaluate_policy,
     store_evaluation,
@@ -91,15 +92,13 @@ def evaluate_exported(
     result = evaluate_policy(
         policy, config, motions, backend, friction, record_ids, push, latency_ms
     )
-    disturbed = push > 0 or latency_ms > 0
     meta = {
         "policy": exported.policy_path.name,
         "checkpoint": iteration,
         "clips": clips,
         "backend": backend,
         "friction": mu,
-        **({"push": push, "latency_ms": latency_ms} if disturbed else {}),
-        **({"precision": exported.precision} if exported.precision != "float32" else {}),
+        **conditions_meta(push, latency_ms, exported.precision),
     }
     out = RunDirectory(exported.directory)
     return exported, store_evaluation(out, tag, result, meta, motions, record_ids)
