@@ -17,11 +17,10 @@ from quadmimic.agents.eval_store import (
     EvalRunResult,
     clips_to_record,
     conditions_meta,
-    disturbance_suffix,
     evaluate_policy,
     store_evaluation,
 )
-from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory
+from quadmimic.agents.run_dir import FINAL_TAG, RunDirectory, disturbance_suffix
 from quadmimic.envs.motion_library import MotionLibrary
 
 __all__ = ["EvalRunResult", "evaluate_run", "final_evaluation"]

@@ -43,16 +43,10 @@ def clips_to_record(
     return ids + [i for i in range(min(first, len(motions))) if i not in ids]
 
 
-def disturbance_suffix(push: float, latency_ms: float, precision: str = "float32") -> str:
-    """The tag suffix of an evaluation under fixed disturbances and of a float64 policy ('' for
-    an undisturbed float32 one, the default)."""
-    suffix = f"-push{push:g}-lat{latency_ms:g}" if push > 0 or latency_ms > 0 else ""
-    return suffix + ("-f64" if precision == "float64" else "")
-
-
 def conditions_meta(push: float, latency_ms: float, precision: str = "float32") -> dict:
-    """The summary JSON's entries for the conditions :func:`disturbance_suffix` names (none
-    for an undisturbed float32 evaluation, whose JSON stays as it always was)."""
+    """The summary JSON's entries for the conditions
+    :func:`~quadmimic.agents.run_dir.disturbance_suffix` names (none for an undisturbed
+    float32 evaluation, whose JSON stays as it always was)."""
     disturbed = push > 0 or latency_ms > 0
     return {
         **({"push": push, "latency_ms": latency_ms} if disturbed else {}),

@@ -16,12 +16,11 @@ from quadmimic.agents.eval_store import (
     EvalRunResult,
     clips_to_record,
     conditions_meta,
-    disturbance_suffix,
     evaluate_policy,
     store_evaluation,
 )
 from quadmimic.agents.policy_spec import ExportedPolicy, load_spec
-from quadmimic.agents.run_dir import RunDirectory, RunError
+from quadmimic.agents.run_dir import RunDirectory, RunError, disturbance_suffix
 from quadmimic.envs.motion_library import MotionLibrary
 
 

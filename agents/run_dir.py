@@ -43,6 +43,13 @@ FINISHED = "finished"
 FINAL_TAG = "final"  # the evaluation on the training clips after the last iteration
 
 
+def disturbance_suffix(push: float, latency_ms: float, precision: str = "float32") -> str:
+    """The tag suffix of an evaluation under fixed disturbances and of a float64 policy ('' for
+    an undisturbed float32 one, the default)."""
+    suffix = f"-push{push:g}-lat{latency_ms:g}" if push > 0 or latency_ms > 0 else ""
+    return suffix + ("-f64" if precision == "float64" else "")
+
+
 class RunError(RuntimeError):
     """A run directory is missing, foreign, or does not match the requested config."""
 

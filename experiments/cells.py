@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
-from quadmimic.agents.run_dir import RunDirectory
+from quadmimic.agents.run_dir import RunDirectory, disturbance_suffix
 from quadmimic.assets.motions.real import RealMotionsMissing
 from quadmimic.envs.backends import engine_backends
 from quadmimic.envs.config import to_dict
@@ -35,11 +35,9 @@ class EvalJob:
 
     def tag(self, iteration: int) -> str:
         mu = "train" if self.friction is None else f"{self.friction:g}"
-        tag = f"{self.evaluation}-{self.backend}-mu{mu}-iter{iteration}"
         # Undisturbed evaluations keep the tags they had before disturbances existed.
-        if self.push > 0 or self.latency_ms > 0:
-            tag += f"-push{self.push:g}-lat{self.latency_ms:g}"
-        return tag
+        tag = f"{self.evaluation}-{self.backend}-mu{mu}-iter{iteration}"
+        return tag + disturbance_suffix(self.push, self.latency_ms)
 
 
 @dataclass(frozen=True)
