@@ -108,6 +108,8 @@ class IterationCallback(BaseCallback):
         self._rollout_start = time.perf_counter()
 
     def _on_step(self) -> bool:
+        if self.locals["rewards"] is None:  # the device learner reports per rollout
+            return not self._stop
         self.step_rewards.append(float(np.mean(self.locals["rewards"])))
         for info in self.locals["infos"]:
             episode = info.get("episode")
@@ -118,6 +120,19 @@ class IterationCallback(BaseCallback):
             if failed:
                 self.failed_clips.add(int(info["clip_id"]))
         return not self._stop
+
+    def record_rollout(self, reward_mean: float, episodes: dict[str, np.ndarray]) -> None:
+        """The device learner's rollout at once: its mean step reward and the episodes that
+        ended in it (:data:`~quadmimic.envs.device_env.LOG_COLUMNS`), what ``_on_step``
+        gathers from each step's infos on the CPU path."""
+        self.step_rewards.append(reward_mean)
+        failed = episodes["terminated"] > 0.5
+        terms = [key for key in episodes if key.startswith(("reward/", "randomization/"))]
+        for i in range(len(failed)):
+            episode = {"r": float(episodes["return"][i]), "l": int(episodes["length"][i])}
+            episode.update({key: float(episodes[key][i]) for key in terms})
+            self.episodes.append({**episode, "failed": bool(failed[i])})
+        self.failed_clips.update(episodes["clip_id"][failed].astype(int).tolist())
 
     def _on_rollout_end(self) -> None:
         self._rollout_end = time.perf_counter()

@@ -46,7 +46,13 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from quadmimic.agents.config import TrainConfig
-from quadmimic.agents.ppo import build_ppo, deterministic_policy, policy_kwargs
+from quadmimic.agents.ppo import (
+    build_ppo,
+    deterministic_policy,
+    normalizer_of,
+    policy_kwargs,
+    set_obs_rms,
+)
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.agents.vec_env import ImitationVecEnv
 from quadmimic.assets.storage import write_atomic
@@ -125,6 +131,7 @@ def save_checkpoint(
         "sampler": sampler.state_dict(),
         "env_rng": env_rng.bit_generator.state,
         "torch_rng": base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode(),
+        **_device_rng(model),
         "numpy_global_rng": _jsonable(np.random.get_state()),
     }
     schedule = _adaptive_rate(model)
@@ -160,9 +167,15 @@ def _env_arrays(model: PPO, env: Any) -> dict[str, np.ndarray]:
     vec = _imitation_env(model)
     if vec is not None:
         arrays.update({f"episode/{key}": value for key, value in vec.episode_state().items()})
-    if isinstance(model._last_obs, np.ndarray):
-        arrays["sb3/last_obs"] = model._last_obs
-        arrays["sb3/last_episode_starts"] = np.asarray(model._last_episode_starts, dtype=bool)
+    last_obs = model._last_obs
+    if isinstance(last_obs, torch.Tensor):  # the device learner's, on its device
+        last_obs = last_obs.cpu().numpy()
+    if isinstance(last_obs, np.ndarray):
+        starts = model._last_episode_starts
+        if isinstance(starts, torch.Tensor):
+            starts = starts.cpu().numpy()
+        arrays["sb3/last_obs"] = last_obs
+        arrays["sb3/last_episode_starts"] = np.asarray(starts, dtype=bool)
     return arrays
 
 
@@ -239,7 +252,7 @@ def restore_training(
             copy.deepcopy(env_rng_owner.start_sampler).load_state_dict(state["start_sampler"])
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise CheckpointError(f"{checkpoint.path / 'state.json'}: sampler state: {exc}") from None
-    if isinstance(venv, VecNormalize) and checkpoint.obs_norm is None:
+    if normalizer_of(venv) is not None and checkpoint.obs_norm is None:
         raise CheckpointError(f"{checkpoint.path} has no obs_norm.npz; this run normalises")
     episodes = _split(checkpoint.env_state)
     if episodes is not None:
@@ -263,9 +276,8 @@ def restore_training(
     schedule = _adaptive_rate(model)
     if schedule is not None:
         schedule.rate = _saved_rate(checkpoint)
-    if isinstance(venv, VecNormalize):  # shapes checked against the config on loading
-        mean, var, count = checkpoint.obs_norm
-        venv.obs_rms.mean, venv.obs_rms.var, venv.obs_rms.count = mean, var, count
+    if normalizer_of(venv) is not None:  # shapes checked against the config on loading
+        set_obs_rms(normalizer_of(venv), *checkpoint.obs_norm)
     if episodes is not None:
         vec = _imitation_env(model)
         if vec is not None and episodes["episode"]:
@@ -283,6 +295,10 @@ def restore_training(
     env_rng_owner.rng = np.random.default_rng()
     env_rng_owner.rng.bit_generator.state = state["env_rng"]
     torch.set_rng_state(_torch_rng(state["torch_rng"]))
+    if "torch_cuda_rng" in state and model.device.type == "cuda":
+        raw = base64.b64decode(state["torch_cuda_rng"])  # checked by _read_state
+        generator = torch.from_numpy(np.frombuffer(raw, np.uint8).copy())
+        torch.cuda.set_rng_state(generator, model.device)
     np.random.set_state(_from_jsonable(state["numpy_global_rng"]))
     return model
 
@@ -478,6 +494,11 @@ def _read_state(path: Path, iteration: int, config: TrainConfig) -> dict[str, An
             fail(f"{key} must be a JSON {kind.__name__}")
     if "start_sampler" in state and not isinstance(state["start_sampler"], dict):
         fail("start_sampler must be a JSON object")
+    if "torch_cuda_rng" in state:
+        try:
+            base64.b64decode(state["torch_cuda_rng"], validate=True)
+        except (binascii.Error, ValueError, TypeError) as exc:
+            fail(f"torch_cuda_rng is not base64: {exc}")
     try:  # each RNG state is tried on a scratch generator first
         np.random.default_rng().bit_generator.state = state["env_rng"]
         torch.Generator().set_state(_torch_rng(state["torch_rng"]))
@@ -616,6 +637,15 @@ def _is_rate(value: Any) -> bool:
         and math.isfinite(value)
         and value > 0
     )
+
+
+def _device_rng(model: PPO) -> dict[str, str]:
+    """The CUDA generator of a learner on a GPU (the device path samples its actions and
+    minibatches there), as ``torch_cuda_rng``."""
+    if model.device.type != "cuda":
+        return {}
+    raw = torch.cuda.get_rng_state(model.device).numpy().tobytes()
+    return {"torch_cuda_rng": base64.b64encode(raw).decode()}
 
 
 def _torch_rng(text: str) -> torch.Tensor:

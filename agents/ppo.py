@@ -29,10 +29,25 @@ def policy_kwargs(ppo: PPOConfig) -> dict:
     }
 
 
+DEVICE_BACKENDS = ("warp",)
+"""Backends whose training runs on the device path: the task as tensor ops where the physics
+is (:mod:`quadmimic.envs.device_env`) and :class:`~quadmimic.agents.device_ppo.DevicePPO`."""
+
+
+def on_device(config: TrainConfig) -> bool:
+    """Whether ``config`` trains on the device path (its backend is in DEVICE_BACKENDS)."""
+    return config.backend in DEVICE_BACKENDS
+
+
 def wrap_env(venv: VecEnv, config: TrainConfig) -> VecEnv:
-    """Observation normalisation (SB3's VecNormalize) when the config asks for it."""
+    """Observation normalisation (SB3's VecNormalize, or its device twin on the device path)
+    when the config asks for it."""
     if not config.ppo.normalize_observations:
         return venv
+    if on_device(config):
+        from quadmimic.agents.device_vec_env import DeviceObsNormalizer
+
+        return DeviceObsNormalizer(venv, clip_obs=10.0)
     return VecNormalize(
         venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=config.ppo.gamma
     )
@@ -85,8 +100,14 @@ def adapt_learning_rate(model: PPO, logged: Mapping[str, float]) -> float | None
 
 
 def build_ppo(config: TrainConfig, venv: VecEnv) -> PPO:
+    """SB3's PPO on the CPU; on the device path, :class:`DevicePPO` on the env's device."""
     ppo = config.ppo
-    return PPO(
+    algorithm, device = PPO, "cpu"
+    if on_device(config):
+        from quadmimic.agents.device_ppo import DevicePPO
+
+        algorithm, device = DevicePPO, venv.device
+    return algorithm(
         "MlpPolicy",
         venv,
         learning_rate=learning_rate(ppo),
@@ -102,7 +123,7 @@ def build_ppo(config: TrainConfig, venv: VecEnv) -> PPO:
         target_kl=ppo.target_kl,
         policy_kwargs=policy_kwargs(ppo),
         seed=config.seed,
-        device="cpu",
+        device=device,
         verbose=0,
     )
 
@@ -139,16 +160,30 @@ def deterministic_policy(
             centred = x.astype(np.float64) - obs_mean if double else x - obs_mean
             x = np.clip(centred / np.sqrt(obs_var + 1e-8), -clip_obs, clip_obs)
         with torch.no_grad():
-            x = torch.as_tensor(x, dtype=dtype)
+            # On the policy's device (the device path trains on a GPU), the actions back.
+            x = torch.as_tensor(x, dtype=dtype, device=policy.device)
             if double:  # SB3's _predict casts observations to float32; its mode is the mean
                 latent = policy.mlp_extractor.forward_actor(policy.pi_features_extractor(x))
-                actions = policy.action_net(latent).numpy().astype(np.float32)
+                actions = policy.action_net(latent).cpu().numpy().astype(np.float32)
             else:
-                actions = policy._predict(x, deterministic=True).numpy()
+                actions = policy._predict(x, deterministic=True).cpu().numpy()
         return np.clip(actions.astype(np.float64), low, high)
 
     return act
 
 
-def normalizer_of(venv: VecEnv) -> VecNormalize | None:
-    return venv if isinstance(venv, VecNormalize) else None
+def normalizer_of(venv: VecEnv):
+    """The observation normaliser of ``venv`` (VecNormalize or the device path's
+    DeviceObsNormalizer; both have ``obs_rms``), or None."""
+    if isinstance(venv, VecNormalize) or hasattr(venv, "load_obs_rms"):
+        return venv
+    return None
+
+
+def set_obs_rms(normalizer, mean: np.ndarray, var: np.ndarray, count: float) -> None:
+    """Give a normaliser of :func:`normalizer_of` saved running statistics."""
+    if isinstance(normalizer, VecNormalize):
+        rms = normalizer.obs_rms
+        rms.mean, rms.var, rms.count = mean, var, count
+    else:
+        normalizer.load_obs_rms(mean, var, count)

@@ -26,7 +26,13 @@ from quadmimic.agents.checkpoint import restore_latest, save_checkpoint
 from quadmimic.agents.config import TrainConfig, save_config
 from quadmimic.agents.evaluate import ClipEvaluator
 from quadmimic.agents.event_log import EVENTS_DIR, EventLog
-from quadmimic.agents.ppo import build_ppo, deterministic_policy, normalizer_of, wrap_env
+from quadmimic.agents.ppo import (
+    build_ppo,
+    deterministic_policy,
+    normalizer_of,
+    on_device,
+    wrap_env,
+)
 from quadmimic.agents.progress import Progress
 from quadmimic.agents.run_dir import FINAL_TAG, FINISHED, MetricsTable, RunDirectory, RunError
 from quadmimic.agents.vec_env import ImitationVecEnv
@@ -48,9 +54,24 @@ class TrainResult:
 
 def build_training_env(config: TrainConfig, motions: MotionLibrary | None = None):
     """The clips, the sampler that picks them, the batched env and its SB3 view of a run
-    (``motions``: the clips already loaded, else loaded from ``config.clips``)."""
+    (``motions``: the clips already loaded, else loaded from ``config.clips``); on the device
+    path (:func:`~quadmimic.agents.ppo.on_device`) the device env and its view."""
     motions = motions if motions is not None else MotionLibrary.from_clip_set(config.clips)
     sampler = make_sampler(config.sampler, len(motions))
+    if on_device(config):
+        # The task on the device where the physics is, stepped by DevicePPO.
+        from quadmimic.agents.device_vec_env import DeviceVecEnv
+        from quadmimic.envs.device_env import DeviceImitationEnv
+
+        batched = DeviceImitationEnv(
+            config.task,
+            motions,
+            num_envs=config.num_envs,
+            sampler=sampler,
+            seed=config.seed,
+            queue_size=config.steps_per_iteration,
+        )
+        return motions, sampler, batched, wrap_env(DeviceVecEnv(batched), config)
     batched = make(
         config.env,
         motions,
@@ -103,7 +124,8 @@ def train(
     motions, sampler, batched, venv = build_training_env(config, motions)
     evaluator = ClipEvaluator(motions, config.task, config.eval, backend=config.backend)
 
-    drawn = tuple(batched.randomizer.episode_values())
+    randomizer = getattr(batched, "randomizer", None)  # the device env's: None if off
+    drawn = tuple(randomizer.episode_values()) if randomizer is not None else ()
     columns = metric_columns(REWARD_TERMS, tuple(sampler.stats()), drawn)
     metrics = MetricsTable(run.metrics_path, columns)
     start_iteration, wall_offset = 0, 0.0

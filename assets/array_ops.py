@@ -148,6 +148,12 @@ class TorchNamespace:
             return x.mean()
         return self._torch.mean(x, dim=axis, keepdim=keepdims)
 
+    def all(self, x: Any, axis: Any = None) -> Any:
+        return x.all() if axis is None else self._torch.all(x, dim=axis)
+
+    def any(self, x: Any, axis: Any = None) -> Any:
+        return x.any() if axis is None else self._torch.any(x, dim=axis)
+
     def trace(self, x: Any, axis1: int = 0, axis2: int = 1) -> Any:
         return self._torch.diagonal(x, dim1=axis1, dim2=axis2).sum(-1)
 

@@ -24,18 +24,22 @@ def _frictions(text: str | None) -> tuple[float, ...] | None:
     return values
 
 
+def _check_backend(backend: str) -> None:
+    from quadmimic.envs.backends import BACKENDS
+
+    if backend not in BACKENDS:
+        raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+
+
 def _check_grid_options(args: argparse.Namespace) -> None:
     """Options checked before anything is registered: a grid of cells that can only fail
     (an unknown backend) or of no cells (no seeds) must not reach the registry."""
-    from quadmimic.envs.backends import BACKENDS
-
     # --seeds is a count (seeds 0..N-1 of each variant); 0 used to fall back to the preset's.
     if args.seeds is not None and args.seeds < 1:
         raise ConfigError(
             f"--seeds is a count of seeds per variant, must be >= 1, got {args.seeds}"
         )
-    if args.backend not in BACKENDS:
-        raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {args.backend!r}")
+    _check_backend(args.backend)
     if args.heartbeat_s < 1:
         raise ConfigError(f"--heartbeat must be >= 1 second, got {args.heartbeat_s}")
 
@@ -145,6 +149,7 @@ def _report(args: argparse.Namespace) -> int:
 
     if args.recipe is not None:
         recipe_overrides(args.recipe)
+    _check_backend(args.backend)
     experiments = list(args.experiments)
     if experiments[:1] == ["serve"]:
         return _serve(experiments[1:], args)
@@ -156,7 +161,11 @@ def _report(args: argparse.Namespace) -> int:
         if not experiments:
             return 0
     path = build_report(
-        experiments or ["all"], out_dir=args.out, preset_name=args.preset, recipe=args.recipe
+        experiments or ["all"],
+        out_dir=args.out,
+        preset_name=args.preset,
+        recipe=args.recipe,
+        backend=args.backend,
     )
     print(f"report: {path}")
     if args.html:
@@ -266,6 +275,9 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     )
     report.add_argument("--port", type=int, default=8000, help="serve: port (0: any free one)")
     report.add_argument("-o", "--out", help="output directory (default: DATA/reports)")
+    report.add_argument(
+        "--backend", default="mujoco", help="report the runs trained on this backend"
+    )
     report.add_argument("--preset", help="preset whose runs to report (default: the largest found)")
     report.add_argument(
         "--recipe", help="recipe whose runs to report (default: --preset's, else paper)"

@@ -13,9 +13,14 @@ One run measures, in interleaved rounds so machine noise hits all alike:
 Reported numbers are medians over rounds; ratios are medians of per-round ratios.
 
 The warp backend has no single-core limit: its raw rate is ``mujoco_warp.step`` of all the
-largest N worlds on its device (world steps/s), the contact kernel included and no host copy,
-so the ratio says what the host-side task and the copies cost. Its parallelism is the worlds
-of one launch: there is no one-thread run to compare, and no ratio target.
+largest N worlds on its device (world steps/s), the contact kernel included and no host copy.
+Its env figure is the device env's (:mod:`quadmimic.envs.device_env`: the task as tensor ops
+on the device, ended envs reset there, random actions drawn there; the clock stops after a
+device sync), the path training takes, so the ratio says what the task costs beside the
+physics. ``host_steps_per_s`` beside it is the same backend under the numpy task (one host
+copy of the batch per step). Its parallelism is the worlds of one launch: there is no
+one-thread run to compare, no physics share (timing the physics alone would need a sync per
+step) and no ratio target.
 """
 
 from __future__ import annotations
@@ -157,6 +162,36 @@ def _env_rate(env, seconds: float) -> tuple[float, float]:
     return steps / elapsed, timed.seconds / elapsed
 
 
+def _device_env_rate(env, seconds: float) -> float:
+    """Env steps/s of a :class:`~quadmimic.envs.device_env.DeviceImitationEnv`."""
+    import torch
+    import warp as wp
+
+    generator = torch.Generator(device=env.device).manual_seed(0)
+    env.reset()
+    shape = (env.num_envs, 12)
+
+    def sync() -> None:
+        wp.synchronize_device(env.backend.device)
+        if env.device.type == "cuda":
+            torch.cuda.synchronize(env.device)
+
+    env.step(torch.zeros(shape, device=env.device))  # a GPU compiles and captures here
+    sync()
+    steps, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for _ in range(10):  # the clock is read between batches of launches, not per step
+            actions = 0.1 * torch.randn(shape, generator=generator, device=env.device)
+            env.step(actions)
+            steps += env.num_envs
+        sync()
+        if steps // env.num_envs % 320 == 0:
+            env.end_rollout()  # empties the episode log, as training does per rollout
+            env.begin_rollout()
+    sync()
+    return steps / (time.perf_counter() - start)
+
+
 def run(
     backend: str = "mujoco",
     num_envs: tuple[int, ...] = (1, 8, 32),
@@ -253,7 +288,26 @@ def run(
         from quadmimic.envs.backends.warp_backend import device_name
 
         result["device"] = device_name(envs[largest].backend.device)
+        _device_figures(result, config, motions, num_envs, seconds, repeats, raw_rates)
     return result
+
+
+def _device_figures(result, config, motions, num_envs, seconds, repeats, raw_rates) -> None:
+    """The warp rows as the device env's rates; the numpy task's become host_steps_per_s."""
+    from quadmimic.envs.device_env import DeviceImitationEnv
+
+    raw = statistics.median(raw_rates)
+    for n in num_envs:
+        env = DeviceImitationEnv(config, motions, n, seed=0, queue_size=320 * n)
+        try:
+            rates = [_device_env_rate(env, seconds) for _ in range(repeats)]
+        finally:
+            env.close()
+        row = result["num_envs"][str(n)]
+        row["host_steps_per_s"] = row["steps_per_s"]
+        row["steps_per_s"] = round(statistics.median(rates), 1)
+        row["ratio"] = round(statistics.median(r / raw for r in rates), 3)
+        row["physics_share"] = None
 
 
 def render(result: dict[str, Any]) -> str:
@@ -265,7 +319,19 @@ def render(result: dict[str, Any]) -> str:
         f"= {result['raw_steps_per_s']:.0f} control steps/s",
         f"{'N':>4} {'env steps/s':>12} {'ratio to raw':>13} {'physics share':>14}",
     ]
+    device = "host_steps_per_s" in next(iter(result["num_envs"].values()))
+    if device:
+        lines[-1] = (
+            f"{'N':>5} {'env steps/s (task on the device)':>33} {'ratio to raw':>13} "
+            f"{'numpy task':>11}"
+        )
     for n, row in result["num_envs"].items():
+        if device:
+            lines.append(
+                f"{n:>5} {row['steps_per_s']:>33.0f} {row['ratio']:>13.2f} "
+                f"{row['host_steps_per_s']:>11.0f}"
+            )
+            continue
         lines.append(
             f"{n:>4} {row['steps_per_s']:>12.0f} {row['ratio']:>13.2f} "
             f"{row['physics_share']:>14.2f}"

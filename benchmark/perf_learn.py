@@ -8,6 +8,11 @@
   iterations). Target: 15 min and 3 M env steps.
 - ``nightly``: the ``nightly`` clip set with AMS for a fixed wall-clock budget (60 min), then
   every clip evaluated: clips survived and clips tracked.
+
+``--backend warp`` runs every part on the device path (the task on the device, DevicePPO) at
+:data:`DEVICE_SCALE` (``-o`` overrides it, in every part); ``speed`` then measures the
+project's settings alone (SB3's default update and torch's thread count are CPU questions),
+and the result names the device.
 """
 
 from __future__ import annotations
@@ -22,25 +27,30 @@ import torch
 
 from quadmimic.agents.config import TrainConfig, train_config
 from quadmimic.agents.eval_run import evaluate_run
+from quadmimic.agents.ppo import DEVICE_BACKENDS
 from quadmimic.agents.trainer import train
 
 TROT_TARGET_S = 15 * 60
 TROT_TARGET_STEPS = 3_000_000
 TROT_COM_THRESHOLD = 0.1
 SB3_DEFAULT_UPDATE = {"ppo.n_epochs": 10, "ppo.batch_size": 64}
+DEVICE_SCALE = {"num_envs": 4096, "ppo.n_steps": 24, "ppo.batch_size": 24576}
+"""The device path's batch in ``perf learn --backend warp``: legged_gym / rsl_rl's scale
+(4,096 envs x 24 steps per iteration, four minibatches)."""
 
 
-def _speed(out: Path, iterations: int) -> dict[str, Any]:
+def _speed(out: Path, iterations: int, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     results = {}
-    variants = (
-        ("ours", {}),
-        ("sb3_default_update", SB3_DEFAULT_UPDATE),
-        ("two_torch_threads", {"torch_threads": 2}),
-    )
+    variants: tuple[tuple[str, dict[str, Any]], ...] = (("ours", {}),)
+    if extra is None:
+        variants += (
+            ("sb3_default_update", SB3_DEFAULT_UPDATE),
+            ("two_torch_threads", {"torch_threads": 2}),
+        )
     for label, overrides in variants:
         config = train_config(
             {"clips": "trot", "iterations": iterations, "checkpoint_every": 10_000},
-            {"sampler.name": "uniform", "eval.interval": 10_000, **overrides},
+            {"sampler.name": "uniform", "eval.interval": 10_000, **(extra or {}), **overrides},
         )
         result = train(config, out / f"speed_{label}", progress=False, final_evaluation=False)
         rows = result.metrics.iloc[1:]  # the first iteration includes warm-up
@@ -50,8 +60,15 @@ def _speed(out: Path, iterations: int) -> dict[str, Any]:
             "learner_share": float(statistics.median(rows["train/learner_share"])),
             "learner_us_per_step": float(statistics.median(per_step_update)),
         }
-    ours, default = results["ours"], results["sb3_default_update"]
+    ours = results["ours"]
     torch.set_num_threads(1)
+    if extra is not None:
+        return {
+            "train_steps_per_s": ours["steps_per_s"],
+            "learner_share": ours["learner_share"],
+            "learner_us_per_step": ours["learner_us_per_step"],
+        }
+    default = results["sb3_default_update"]
     return {
         "train_steps_per_s": ours["steps_per_s"],
         "learner_share": ours["learner_share"],
@@ -74,10 +91,10 @@ def _curve_point(iteration: int, row: dict[str, Any], wall: float) -> dict[str, 
     }
 
 
-def _trot(out: Path, minutes: float) -> dict[str, Any]:
+def _trot(out: Path, minutes: float, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     config = train_config(
         {"clips": "trot", "iterations": 100_000, "checkpoint_every": 100},
-        {"sampler.name": "uniform", "eval.interval": 10},
+        {"sampler.name": "uniform", "eval.interval": 10, **(extra or {})},
     )
     began = time.perf_counter()
     curve: list[dict[str, float]] = []
@@ -266,14 +283,28 @@ def run(
     seed: int = 0,
     generalize_minutes: float = 60.0,
     generalize_clips: str = GENERALIZE_TRAIN_CLIPS,
+    backend: str = "mujoco",
 ) -> dict[str, Any]:
+    """The parts of ``only`` (None: speed, trot and nightly) on ``backend``; a device backend
+    trains at :data:`DEVICE_SCALE` with ``overrides`` on top in every part."""
+    extra = None  # the CPU benchmark's speed and trot parts take no overrides
+    if backend in DEVICE_BACKENDS:
+        extra = {"backend": backend, **DEVICE_SCALE, **(overrides or {})}
+        overrides = extra
+    elif backend != "mujoco":
+        extra = {"backend": backend}
+        overrides = {**extra, **(overrides or {})}
     with tempfile.TemporaryDirectory(prefix="quadmimic_perf_learn_") as tmp:
         out = Path(out_dir) if out_dir else Path(tmp)
-        result: dict[str, Any] = {}
+        result: dict[str, Any] = {"backend": backend}
+        if backend in DEVICE_BACKENDS:
+            from quadmimic.envs.backends.warp_backend import device_name, warp_device
+
+            result["device"] = device_name(warp_device())
         if only in (None, "speed"):
-            result.update(_speed(out, speed_iterations))
+            result.update(_speed(out, speed_iterations, extra))
         if only in (None, "trot"):
-            result["trot"] = _trot(out, trot_minutes)
+            result["trot"] = _trot(out, trot_minutes, extra)
         if only in (None, "nightly"):
             result["nightly"] = _nightly(
                 out, nightly_minutes, nightly_clips, recipe, overrides, seed
@@ -287,7 +318,15 @@ def run(
 
 def render(result: dict[str, Any]) -> str:
     lines = []
-    if "train_steps_per_s" in result:
+    if "device" in result:
+        lines.append(f"backend {result['backend']} on {result['device']} (the device path)")
+    if "train_steps_per_s" in result and "sb3_default_update" not in result:
+        lines.append(
+            f"training: {result['train_steps_per_s']:,.0f} env steps/s end to end, "
+            f"learner {100 * result['learner_share']:.0f} % of the time "
+            f"({result['learner_us_per_step']:.2f} µs/step)"
+        )
+    elif "train_steps_per_s" in result:
         d = result["sb3_default_update"]
         lines += [
             f"training: {result['train_steps_per_s']:,.0f} env steps/s end to end, "

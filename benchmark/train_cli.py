@@ -153,6 +153,7 @@ def _perf_learn(args: argparse.Namespace) -> int:
         seed=args.seed,
         generalize_minutes=args.generalize_minutes,
         generalize_clips=args.generalize_clips or perf_learn.GENERALIZE_TRAIN_CLIPS,
+        backend=args.backend,
     )
     print(json.dumps(result) if args.json else perf_learn.render(result))
     return 0
@@ -239,6 +240,12 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     )
     learn.add_argument("--recipe", default="paper", help="training recipe of the nightly part")
     learn.add_argument("--seed", type=int, default=0, help="seed of the nightly part")
+    learn.add_argument(
+        "--backend",
+        choices=("mujoco", "pybullet", "warp"),
+        default="mujoco",
+        help="train every part on this backend; warp: the device path at 4,096 envs",
+    )
     add_override_option(learn)
     learn.set_defaults(func=_perf_learn)
 

@@ -49,7 +49,8 @@ def robot_features(robot: RobotDescription, state: SimState) -> RobotFeatures:
 def query_window(
     motions: MotionLibrary, clip_ids: np.ndarray, times: np.ndarray, offsets: tuple[float, ...]
 ) -> tuple[MotionState, MotionState]:
-    """Reference now and at ``times + offsets`` with one library query.
+    """Reference now and at ``times + offsets`` with one library query (``offsets``: a tuple,
+    or an array of the namespace of ``times``).
 
     Returns (current (N,), window (N * len(offsets),) ordered env-major).
     """

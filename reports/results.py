@@ -70,13 +70,17 @@ def load_rollout(path: Path) -> dict:
 
 
 def load_cells(
-    experiment: str, preset_name: str, root: Path | None = None, recipe: str = "paper"
+    experiment: str,
+    preset_name: str,
+    root: Path | None = None,
+    recipe: str = "paper",
+    backend: str = "mujoco",
 ) -> list[CellResult]:
-    """Every stored cell of ``experiment`` under ``preset_name`` and ``recipe`` (any number
-    of seeds)."""
+    """Every stored cell of ``experiment`` under ``preset_name`` and ``recipe`` trained on
+    ``backend`` (any number of seeds)."""
     root = Path(root or runs_dir())
     out = []
-    for cell in expand(experiment, preset_name, seeds=MAX_SEEDS, recipe=recipe):
+    for cell in expand(experiment, preset_name, seeds=MAX_SEEDS, backend=backend, recipe=recipe):
         run = RunDirectory(root / cell.key)
         if not run.exists():
             continue
@@ -105,25 +109,31 @@ def load_cells(
 
 
 def presets_with_results(
-    experiment: str, root: Path | None = None, complete: bool = False, recipe: str = "paper"
+    experiment: str,
+    root: Path | None = None,
+    complete: bool = False,
+    recipe: str = "paper",
+    backend: str = "mujoco",
 ) -> list[str]:
     """Presets for which ``experiment`` has a finished run (``complete``: for every variant),
     largest first."""
     found = []
     for name in reversed(list(PRESETS)):
         if complete:
-            ok = _complete(experiment, name, root, recipe)
+            ok = _complete(experiment, name, root, recipe, backend)
         else:
-            ok = any(c.finished for c in load_cells(experiment, name, root, recipe))
+            ok = any(c.finished for c in load_cells(experiment, name, root, recipe, backend))
         if ok:
             found.append(name)
     return found
 
 
-def _complete(experiment: str, preset_name: str, root: Path | None, recipe: str) -> bool:
+def _complete(
+    experiment: str, preset_name: str, root: Path | None, recipe: str, backend: str
+) -> bool:
     """Seed 0 of every cell trained and every evaluation the experiment asks for stored."""
     root = Path(root or runs_dir())
-    for cell in expand(experiment, preset_name, seeds=1, recipe=recipe):
+    for cell in expand(experiment, preset_name, seeds=1, backend=backend, recipe=recipe):
         run = RunDirectory(root / cell.key)
         if not run.is_finished():
             return False
@@ -134,8 +144,11 @@ def _complete(experiment: str, preset_name: str, root: Path | None, recipe: str)
     return True
 
 
-def experiments_with_results(root: Path | None = None, recipe: str = "paper") -> list[str]:
-    """Experiments whose every variant has a finished run of ``recipe`` under some preset.
+def experiments_with_results(
+    root: Path | None = None, recipe: str = "paper", backend: str = "mujoco"
+) -> list[str]:
+    """Experiments whose every variant has a finished run of ``recipe`` on ``backend`` under
+    some preset.
 
     A run shared with another experiment (the baseline is in most of them) does not make an
     experiment appear on its own.
@@ -143,5 +156,5 @@ def experiments_with_results(root: Path | None = None, recipe: str = "paper") ->
     return [
         name
         for name in EXPERIMENTS
-        if presets_with_results(name, root, complete=True, recipe=recipe)
+        if presets_with_results(name, root, complete=True, recipe=recipe, backend=backend)
     ]

@@ -19,6 +19,14 @@ LAYERS = ("assets", "envs", "agents", "experiments", "reports", "benchmark")
 # Third-party imports a layer must not make at all (envs is simulator + task only; agents
 # writes data, the Rerun writers live in reports).
 FORBIDDEN = {"envs": ("stable_baselines3", "torch"), "agents": ("rerun",), "assets": ("torch",)}
+# The device path runs the task on torch tensors where the warp physics is: these modules may
+# import torch. Nothing else in envs imports them at module level, so the CPU path never
+# loads torch (test_the_device_modules_load_only_on_request).
+DEVICE_MODULES = {
+    "envs/device_env.py": ("torch",),
+    "envs/device_randomizer.py": ("torch",),
+    "envs/backends/warp_backend.py": ("torch",),
+}
 
 
 def modules() -> list[Path]:
@@ -48,6 +56,7 @@ def imported_names(path: Path) -> list[tuple[int, str]]:
 def violations(path: Path) -> list[str]:
     layer = path.relative_to(ROOT).parts[0]
     rank = LAYERS.index(layer)
+    allowed = DEVICE_MODULES.get(path.relative_to(ROOT).as_posix(), ())
     out = []
     for line, name in imported_names(path):
         parts = name.split(".")
@@ -55,7 +64,7 @@ def violations(path: Path) -> list[str]:
         if parts[0] == "quadmimic" and len(parts) > 1 and parts[1] in LAYERS:
             if LAYERS.index(parts[1]) > rank:
                 out.append(f"{where}: {layer} imports {name} ({parts[1]} is above {layer})")
-        elif parts[0] in FORBIDDEN.get(layer, ()):
+        elif parts[0] in FORBIDDEN.get(layer, ()) and parts[0] not in allowed:
             out.append(f"{where}: {layer} imports {name}")
     return out
 
@@ -69,3 +78,20 @@ def test_every_layer_is_found():
 def test_imports_run_one_way(layer):
     wrong = [v for p in modules() if p.relative_to(ROOT).parts[0] == layer for v in violations(p)]
     assert not wrong, "imports against the layer order:\n" + "\n".join(wrong)
+
+
+def test_the_device_modules_load_only_on_request():
+    """No envs module outside the device modules imports them at module level (a function
+    may: the backend registry does, for backend="warp")."""
+    names = {"quadmimic." + m.removesuffix(".py").replace("/", ".") for m in DEVICE_MODULES}
+    wrong = []
+    for path in (ROOT / "envs").rglob("*.py"):
+        if path.relative_to(ROOT).as_posix() in DEVICE_MODULES:
+            continue
+        for node in ast.parse(path.read_text()).body:  # module level only
+            if isinstance(node, ast.ImportFrom) and node.module in names:
+                wrong.append(f"{path.relative_to(ROOT)}:{node.lineno}: {node.module}")
+            if isinstance(node, ast.Import):
+                wrong += [f"{path}:{node.lineno}" for a in node.names if a.name in names]
+    assert not wrong, "\n".join(wrong)
+    assert "quadmimic.envs.device_env" in names

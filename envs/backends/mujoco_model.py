@@ -145,14 +145,17 @@ def sensor_slices(model) -> dict[str, int]:
 
 
 def qpos_qvel_of(state) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 19) qpos and (n, 18) qvel of a :class:`~quadmimic.envs.state.SimState`: MuJoCo's
-    free joint takes the angular velocity in the body frame."""
+    """(n, 19) qpos and (n, 18) qvel of a :class:`~quadmimic.envs.state.SimState` (numpy
+    arrays or torch tensors): MuJoCo's free joint takes the angular velocity in the body
+    frame."""
+    from quadmimic.assets.array_ops import namespace
     from quadmimic.assets.robot.rotations import quat_to_matrix
 
-    qpos = np.concatenate([state.base_pos, state.base_quat, state.joint_pos], axis=1)
+    xp = namespace(state.base_pos, state.base_quat)
+    qpos = xp.concatenate([state.base_pos, state.base_quat, state.joint_pos], axis=1)
     rot = quat_to_matrix(state.base_quat)
-    ang_body = np.einsum("nji,nj->ni", rot, state.base_ang_vel)
-    qvel = np.concatenate([state.base_lin_vel, ang_body, state.joint_vel], axis=1)
+    ang_body = xp.einsum("nji,nj->ni", rot, state.base_ang_vel)
+    qvel = xp.concatenate([state.base_lin_vel, ang_body, state.joint_vel], axis=1)
     return qpos, qvel
 
 
@@ -175,11 +178,15 @@ def state_of(qpos: np.ndarray, qvel: np.ndarray):
 
 
 def diverged_rows(qpos: np.ndarray, qvel: np.ndarray, max_joint_speed: float) -> np.ndarray:
-    """(n,) bool: rows whose state is not finite or whose generalized velocity is beyond
-    ``max_joint_speed`` (:class:`~quadmimic.envs.backends.base.BackendParams`): a simulation
-    that diverged, which the env resets."""
-    finite = np.all(np.isfinite(qpos), axis=1) & np.all(np.isfinite(qvel), axis=1)
-    return ~finite | np.any(np.abs(qvel) > max_joint_speed, axis=1)
+    """(n,) bool (numpy arrays or torch tensors): rows whose state is not finite or whose
+    generalized velocity is beyond ``max_joint_speed``
+    (:class:`~quadmimic.envs.backends.base.BackendParams`): a simulation that diverged, which
+    the env resets."""
+    from quadmimic.assets.array_ops import namespace
+
+    xp = namespace(qpos, qvel)
+    finite = xp.all(xp.isfinite(qpos), axis=1) & xp.all(xp.isfinite(qvel), axis=1)
+    return ~finite | xp.any(xp.abs(qvel) > max_joint_speed, axis=1)
 
 
 def apply_env_params(model, base, params, i: int, kp: float, kd: float, scratch) -> None:

@@ -11,9 +11,11 @@ CUDA graph and replayed.
 
 Warp computes in float32: the same state gives the MuJoCo backend's step to float32 rounding,
 and a rollout stays within millimetres of it (tests/envs/backends/test_warp_backend.py).
-This backend hands the task numpy arrays (one host copy of the batch per control step);
-:meth:`WarpBackend.state_tensors` gives the same state as torch tensors on the device, which
-the task also computes with, without the copy.
+The :class:`~quadmimic.envs.backends.base.PhysicsBackend` methods hand the task numpy arrays
+(one host copy of the batch per control step). The ``*_tensors`` methods are the same
+operations on torch tensors on the device, views of Warp's arrays with no host copy: the
+device env (:mod:`quadmimic.envs.device_env`) steps through them. On a GPU, Warp's stream is a
+blocking one, which orders its launches against torch's default stream without a sync.
 """
 
 from __future__ import annotations
@@ -153,7 +155,11 @@ class WarpBackend:
                 njmax=constraints_per_world,
             )
             self._bad = wp.zeros(num_envs, dtype=int)
+        # One world's row of each batched field, vector elements included (vec3 -> 3).
+        self._row_shapes = {f: getattr(self.m, f).numpy().shape[1:] for f in BATCHED_FIELDS}
         self._graph = None
+        self._on_device = None  # torch copies of constants, made on first use
+        self._views: dict = {}  # torch views of the Data arrays, made on first use
         self._parked = nominal_qpos(standing_height(), NOMINAL_POSE)
         self._park(np.arange(num_envs))
 
@@ -187,7 +193,7 @@ class WarpBackend:
         """:meth:`get_state` as float32 torch tensors on the Warp device, no host copy (needs
         torch). All fields but the angular velocity are views of the device arrays: the next
         step or ``set_state`` changes them, so clone what must outlive it."""
-        qpos, qvel = wp.to_torch(self.d.qpos), wp.to_torch(self.d.qvel)
+        qpos, qvel = self._tensor("qpos"), self._tensor("qvel")
         xp = namespace(qpos)
         # MuJoCo's free joint keeps the angular velocity in the body frame; the task's is
         # world-frame (as state_of makes it).
@@ -200,6 +206,72 @@ class WarpBackend:
             base_ang_vel=xp.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
             joint_vel=qvel[:, 6:],
         )
+
+    def set_state_tensors(self, rows, state: SimState) -> None:
+        """Worlds where the (N,) bool tensor ``rows`` is set take ``state`` (N rows, float32
+        tensors on the device; the other rows are ignored), time and warm start cleared."""
+        import torch
+
+        qpos, qvel = qpos_qvel_of(state)
+        rows = rows[:, None]
+        for name, new in (("qpos", qpos), ("qvel", qvel), ("qacc_warmstart", 0.0)):
+            view = self._tensor(name)
+            view.copy_(torch.where(rows, new, view))
+        self._tensor("time").masked_fill_(rows[:, 0], 0.0)
+
+    def step_tensors(self, targets):
+        """:meth:`step` with (N, 12) float32 targets on the device; returns ``bad_contact``,
+        ``foot_contact``, ``diverged`` as bool tensors on the device, diverged worlds parked
+        (as :meth:`step` does), with no host copy."""
+        import torch
+
+        self._tensor("ctrl").copy_(targets)
+        # Warp launches on its own stream, torch on CUDA's legacy default stream. Warp's
+        # streams are blocking, so the two are ordered with no host sync; torch's default
+        # stream could not host the graph capture.
+        self._launch()
+        qpos, qvel = self._tensor("qpos"), self._tensor("qvel")
+        diverged = diverged_rows(qpos, qvel, self.params.max_joint_speed)
+        diverged |= self._tensor("overflow") != 0
+        parked, feet = self._device_constants(qpos)
+        keep = ~diverged[:, None]
+        qpos.copy_(torch.where(keep, qpos, parked))
+        qvel.masked_fill_(~keep, 0.0)
+        self._tensor("qacc_warmstart").masked_fill_(~keep, 0.0)
+        self._tensor("time").masked_fill_(diverged, 0.0)
+        sensors = self._tensor("sensordata")
+        bad = (self._tensor("bad") != 0) & ~diverged
+        return bad, sensors[:, feet] > 0.5, diverged
+
+    def _device_constants(self, like):
+        """The parked pose and the foot sensors' columns as device tensors, made once (a
+        Python list index is copied to the device at every use)."""
+        cached = self._on_device
+        if cached is None:
+            import torch
+
+            cached = (
+                torch.as_tensor(self._parked, dtype=like.dtype, device=like.device),
+                torch.as_tensor(self._feet, device=like.device),
+            )
+            self._on_device = cached
+        return cached
+
+    def _tensor(self, name: str):
+        """The torch view of Data array ``name`` (``bad``: the contact flags; ``model.<f>``:
+        a batched model field), made once: the arrays are written in place, never
+        reallocated, so a view stays valid."""
+        view = self._views.get(name)
+        if view is None:
+            if name == "bad":
+                array = self._bad
+            elif name.startswith("model."):
+                array = getattr(self.m, name[len("model.") :])
+            else:
+                array = getattr(self.d, name)
+            view = wp.to_torch(array)
+            self._views[name] = view
+        return view
 
     def physics_snapshot(self) -> np.ndarray:
         """(N, 56) float64: every world's time, qpos, qvel and solver warm start, the whole of
@@ -234,16 +306,42 @@ class WarpBackend:
         """Each env's row of the batched model fields, as the MuJoCo backend's per-env model
         copy has them (:func:`~quadmimic.envs.backends.mujoco_model.apply_env_params`)."""
         ids = np.asarray(env_ids).reshape(-1)
-        hosts = {f: getattr(self.m, f).numpy() for f in BATCHED_FIELDS}
+        rows = self.model_rows(params)
+        for f in BATCHED_FIELDS:
+            host = getattr(self.m, f).numpy()
+            host[ids] = rows[f]
+            getattr(self.m, f).assign(host)
+
+    def model_rows(self, params: EnvParams) -> dict[str, np.ndarray]:
+        """The batched model fields' rows (float32, one per row of ``params``) that
+        :meth:`set_env_params` writes: MuJoCo's per-env model copy, ``mj_setConst`` included."""
+        n = len(params.friction)
+        shapes = self._row_shapes
+        rows = {f: np.empty((n, *shape), dtype=np.float32) for f, shape in shapes.items()}
         model, base = self._scratch_model, self._host
-        for i, k in enumerate(ids.tolist()):
+        for i in range(n):
             apply_env_params(
                 model, base, params, i, self.params.kp, self.params.kd, self._scratch_data
             )
             for f in BATCHED_FIELDS:
-                hosts[f][k] = getattr(model, f).reshape(hosts[f][k].shape)
+                rows[f][i] = getattr(model, f).reshape(shapes[f])
+        return rows
+
+    def set_model_rows_tensors(self, rows, values: dict) -> None:
+        """Worlds where the (N,) bool tensor ``rows`` is set take the model rows ``values``
+        (field -> (N, ...) float32 tensors on the device, as :meth:`model_rows` makes them)."""
+        import torch
+
         for f in BATCHED_FIELDS:
-            getattr(self.m, f).assign(hosts[f])
+            view = self._tensor(f"model.{f}")
+            mask = rows.reshape(-1, *([1] * (view.dim() - 1)))
+            view.copy_(torch.where(mask, values[f], view))
+
+    def add_base_velocity_tensors(self, rows, delta) -> None:
+        """:meth:`add_base_velocity` on the device: worlds where ``rows`` is set get the
+        (N, 3) world-frame ``delta`` added to their linear velocity."""
+        qvel = self._tensor("qvel")
+        qvel[:, :3] += delta * rows[:, None]
 
     def add_base_velocity(self, env_ids: np.ndarray, delta: np.ndarray) -> None:
         """Add ``delta`` (world frame) to the free joint's linear velocity: a push."""
@@ -263,8 +361,8 @@ class WarpBackend:
                 inputs=[self.d.sensordata, *self._sensors, self._bad],
             )
 
-    def step(self, targets: np.ndarray) -> StepContacts:
-        self.d.ctrl.assign(np.asarray(targets, dtype=np.float32))
+    def _launch(self) -> None:
+        """One control step's launches; on a GPU, replays of a CUDA graph."""
         with wp.ScopedDevice(self.device):
             if not self.device.is_cuda:
                 self._substeps()
@@ -277,6 +375,10 @@ class WarpBackend:
                     # The capture ran nothing: the step above was the real one.
                 else:
                     wp.capture_launch(self._graph)
+
+    def step(self, targets: np.ndarray) -> StepContacts:
+        self.d.ctrl.assign(np.asarray(targets, dtype=np.float32))
+        self._launch()
         diverged = diverged_rows(
             self.d.qpos.numpy(), self.d.qvel.numpy(), self.params.max_joint_speed
         )

@@ -97,3 +97,17 @@ def test_eval_records_the_chosen_clip(trained, capsys):
     out = capsys.readouterr().out
     recordings = list((trained / "recordings").rglob("trot_0.5mps.rrd"))
     assert len(recordings) == 1 and str(recordings[0]) in out
+
+
+def test_perf_learn_on_the_device_path_names_its_device(tmp_path, capsys):
+    pytest.importorskip("mujoco_warp")
+    small = ["-o", "num_envs=4", "-o", "ppo.n_steps=8", "-o", "ppo.batch_size=32"]
+    args = ["perf", "learn", "--only", "speed", "--backend", "warp", "--speed-iterations", "2"]
+    assert main([*args, "--json", "--out", str(tmp_path), *small]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["backend"] == "warp" and "cpu" in result["device"]
+    assert result["train_steps_per_s"] > 0 and 0 < result["learner_share"] < 1
+    # SB3's default update and torch's threads are CPU questions: not run on the device path.
+    assert "sb3_default_update" not in result and "two_torch_threads" not in result
+    config = json.loads((tmp_path / "speed_ours" / "config.json").read_text())
+    assert config["backend"] == "warp" and config["num_envs"] == 4

@@ -234,13 +234,18 @@ def test_bench_perf_env_prints_the_warp_figures_and_the_device(capsys):
     assert raw > 0 and result["raw_engine_steps_per_s"] == pytest.approx(10 * raw, rel=1e-2)
     for n in ("1", "2"):
         row = result["num_envs"][n]
-        assert row["steps_per_s"] > 0 and 0.0 < row["physics_share"] <= 1.0
+        # The device env's rate (the training path), the numpy task's beside it; no physics
+        # share (it would need a sync per step).
+        assert row["steps_per_s"] > 0 and row["host_steps_per_s"] > 0
+        assert row["ratio"] == pytest.approx(row["steps_per_s"] / raw, rel=0.05)
+        assert row["physics_share"] is None
     # No one-thread run to compare and no ratio target: said as such, not made up.
     assert result["second_core_speedup"]["ratio"] is None and result["target"]["met"] is None
     assert result["parallelism"] == {"unit": "worlds", "count": 2, "num_envs": 2}
     assert main([*args[:4], "--num-envs", "1", "--seconds", "0.1", "--repeats", "1"]) == 0
     printed = capsys.readouterr().out
     assert f"({result['device']})" in printed and "speed-up" not in printed
+    assert "task on the device" in printed and "numpy task" in printed
 
 
 def test_a_world_that_overflows_its_contacts_is_reported_diverged():
