@@ -14,19 +14,19 @@ and variance from every observation the env hands out, ``clip((obs - mean) / sqr
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.running_mean_std import RunningMeanStd
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn, VecEnvWrapper
+from stable_baselines3.common.vec_env.base_vec_env import VecEnvStepReturn, VecEnvWrapper
 
+from quadmimic.agents.vec_env import BatchView
 from quadmimic.envs.device_env import DeviceImitationEnv, DeviceStep
 
 
-class DeviceVecEnv(VecEnv):
+class DeviceVecEnv(BatchView):
     """The device env as an SB3 ``VecEnv`` (it resets ended envs itself, as SB3 expects)."""
 
     def __init__(self, env: DeviceImitationEnv):
@@ -66,23 +66,6 @@ class DeviceVecEnv(VecEnv):
 
     def close(self) -> None:
         self.batched.close()
-
-    def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        self._seed = seed
-        return [seed] * self.num_envs
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.batched, attr_name)] * len(self._get_indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self.batched, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        result = getattr(self.batched, method_name)(*method_args, **method_kwargs)
-        return [result] * len(self._get_indices(indices))
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))
 
 
 def _host_step(step: DeviceStep) -> VecEnvStepReturn:

@@ -21,7 +21,34 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepRetu
 from quadmimic.envs.batched_env import BatchedImitationEnv
 
 
-class ImitationVecEnv(VecEnv):
+class BatchView(VecEnv):
+    """What an SB3 ``VecEnv`` over one batched env (``self.batched``) answers the same way on
+    the CPU and the device path: seeds, attributes and methods go to the batched env."""
+
+    batched: Any
+    _seed: int | None
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        self._seed = seed
+        return [seed] * self.num_envs
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.batched, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.batched, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *method_args, indices=None, **method_kwargs
+    ) -> list[Any]:
+        result = getattr(self.batched, method_name)(*method_args, **method_kwargs)
+        return [result] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+
+class ImitationVecEnv(BatchView):
     def __init__(self, batched: BatchedImitationEnv):
         self.batched = batched
         observation_space = gym.spaces.Box(-np.inf, np.inf, (batched.observation_size,), np.float32)
@@ -120,22 +147,3 @@ class ImitationVecEnv(VecEnv):
             for key, value in state.items()
             if key.startswith("term/")
         }
-
-    def seed(self, seed: int | None = None) -> Sequence[int | None]:
-        self._seed = seed
-        return [seed] * self.num_envs
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.batched, attr_name)] * len(self._get_indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        setattr(self.batched, attr_name, value)
-
-    def env_method(
-        self, method_name: str, *method_args, indices=None, **method_kwargs
-    ) -> list[Any]:
-        result = getattr(self.batched, method_name)(*method_args, **method_kwargs)
-        return [result] * len(self._get_indices(indices))
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False] * len(self._get_indices(indices))

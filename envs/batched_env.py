@@ -32,6 +32,15 @@ class StepResult:
     info: dict[str, np.ndarray]
 
 
+def action_bounds(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(12,) lower and upper action bounds: offsets from the nominal pose that stay in the
+    joint range, or (action prior) offsets of up to a joint's whole range."""
+    if config.action_mode == "nominal":
+        return JOINT_LOWER - NOMINAL_POSE, JOINT_UPPER - NOMINAL_POSE
+    width = JOINT_UPPER - JOINT_LOWER
+    return -width, width
+
+
 class BatchedImitationEnv:
     """The motion-imitation task for ``num_envs`` A1 robots on one backend."""
 
@@ -61,12 +70,7 @@ class BatchedImitationEnv:
         self.start_sampler = StartTimeSampler(
             config.start_sampling, motions.duration, self.control_dt
         )
-        if config.action_mode == "nominal":
-            self.action_low = JOINT_LOWER - NOMINAL_POSE
-            self.action_high = JOINT_UPPER - NOMINAL_POSE
-        else:
-            width = JOINT_UPPER - JOINT_LOWER
-            self.action_low, self.action_high = -width, width
+        self.action_low, self.action_high = action_bounds(config)
         self.clip_ids = np.zeros(num_envs, dtype=np.int64)
         self.start_times = np.zeros(num_envs)
         self.steps = np.zeros(num_envs, dtype=np.int64)

@@ -35,6 +35,7 @@ import torch
 
 from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER, NOMINAL_POSE
 from quadmimic.envs.backends.base import BackendParams
+from quadmimic.envs.batched_env import action_bounds
 from quadmimic.envs.config import TaskConfig
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.observation import ObservationLayout, observation
@@ -116,11 +117,7 @@ class DeviceImitationEnv:
         # Each env ends at most once per step: a queue and a log of num_envs x rollout length
         # never wrap within a rollout (beyond it, e.g. in a benchmark, the queue is reused).
         self.queue_size = int(queue_size or 32 * num_envs)
-        if config.action_mode == "nominal":
-            low, high = JOINT_LOWER - NOMINAL_POSE, JOINT_UPPER - NOMINAL_POSE
-        else:
-            width = JOINT_UPPER - JOINT_LOWER
-            low, high = -width, width
+        low, high = action_bounds(config)
         self.action_low, self.action_high = low, high  # numpy, as the CPU env's
         f32, f64, long = torch.float32, torch.float64, torch.int64
         on = self._on
@@ -240,25 +237,28 @@ class DeviceImitationEnv:
 
     def _refill(self) -> None:
         q = self.queue_size
-        used = int(self._queue_next)
+        consumed = min(int(self._queue_next), q)
+        used = consumed
         if self._evaluations() != self._evaluations_seen:
-            used = q
+            used = q  # the clip draws follow the new classification; the others stand
             self._evaluations_seen = self._evaluations()
-        used = min(used, q)
-        if used == 0:
-            return
-        clip_ids = self.sampler.sample(used, self.rng)
-        if self.config.reference_state_init:
-            start_times = self.start_sampler.sample(clip_ids, self.rng)
-        else:
-            start_times = np.zeros(used)
-        # The unused pairs move to the front, in their order; the new ones follow.
-        self._queue_clips = torch.cat([self._queue_clips[used:], self._on(clip_ids, torch.int64)])
-        self._queue_starts = torch.cat(
-            [self._queue_starts[used:], self._on(start_times, torch.float64)]
-        )
-        if self.randomizer is not None:
-            self.randomizer.keep_and_append(used, self.randomizer.draw(used, self.rng))
+        if used > 0:
+            clip_ids = self.sampler.sample(used, self.rng)
+            if self.config.reference_state_init:
+                start_times = self.start_sampler.sample(clip_ids, self.rng)
+            else:
+                start_times = np.zeros(used)
+            # The unused pairs move to the front, in their order; the new ones follow.
+            self._queue_clips = torch.cat(
+                [self._queue_clips[used:], self._on(clip_ids, torch.int64)]
+            )
+            self._queue_starts = torch.cat(
+                [self._queue_starts[used:], self._on(start_times, torch.float64)]
+            )
+        if self.randomizer is not None and consumed > 0:
+            # Randomisation draws depend on no sampler: only the consumed ones are redrawn
+            # (each costs a host mj_setConst).
+            self.randomizer.keep_and_append(consumed, self.randomizer.draw(consumed, self.rng))
         self._queue_next.zero_()
 
     def end_rollout(self) -> dict[str, np.ndarray]:

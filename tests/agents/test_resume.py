@@ -11,6 +11,7 @@ import time
 
 import numpy as np
 import pandas as pd
+import pytest
 
 SMALL = {
     "clips": "trot",
@@ -28,32 +29,39 @@ def _bench(*args: str) -> list[str]:
     return [sys.executable, "-c", code, *args]
 
 
-def test_kill_then_resume_has_every_iteration_once(tmp_path):
-    config = tmp_path / "config.json"
-    config.write_text(json.dumps(SMALL))
+def _train_then_kill(tmp_path, config: dict, checkpoint: int):
+    """``bench train`` of ``config`` killed with SIGKILL once checkpoint ``checkpoint`` exists
+    and the table has run past it (rows to cut back): the run, its table then, and the
+    newest checkpoint's iteration."""
+    path = tmp_path / "config.json"
+    path.write_text(json.dumps(config))
     run = tmp_path / "run"
     proc = subprocess.Popen(
-        _bench("train", "--config", str(config), "--run-dir", str(run)),
+        _bench("train", "--config", str(path), "--run-dir", str(run)),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         env={**os.environ, "OMP_NUM_THREADS": "1"},
     )
     metrics = run / "metrics.csv"
     deadline = time.time() + 240
-    # Kill once a checkpoint exists and the table has run past it (rows to cut back).
     while time.time() < deadline:
         if proc.poll() is not None:
             raise AssertionError(f"training ended before the kill: {proc.stderr.read().decode()}")
         rows = metrics.read_text().count("\n") - 1 if metrics.exists() else 0
-        if (run / "checkpoints" / "iter_000006").exists() and rows >= 7:
+        if (run / "checkpoints" / f"iter_{checkpoint:06d}").exists() and rows > checkpoint:
             break
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     before = pd.read_csv(metrics)
-    checkpoints = sorted((run / "checkpoints").glob("iter_*"))
-    resumed_from = int(checkpoints[-1].name[5:])
-    assert before["iteration"].max() < SMALL["iterations"]
+    resumed_from = int(sorted((run / "checkpoints").glob("iter_*"))[-1].name[5:])
+    assert before["iteration"].max() < config["iterations"]
+    return run, before, resumed_from
+
+
+def test_kill_then_resume_has_every_iteration_once(tmp_path):
+    run, before, resumed_from = _train_then_kill(tmp_path, SMALL, checkpoint=6)
+    metrics = run / "metrics.csv"
 
     done = subprocess.run(_bench("train", "--resume", str(run)), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
@@ -68,6 +76,30 @@ def test_kill_then_resume_has_every_iteration_once(tmp_path):
     assert after["eval/clips"].notna().sum() == 3
     state = json.loads((run / "status.json").read_text())
     assert state["state"] == "finished" and state["iteration"] == SMALL["iterations"]
+    assert (run / "eval" / "final.csv").exists()
+
+
+def test_a_killed_device_run_resumes_with_every_iteration_once(tmp_path):
+    """The device path (warp, here on Warp's CPU device): SIGKILL after a checkpoint, then
+    ``bench train --resume`` finishes the run, each iteration recorded once."""
+    pytest.importorskip("mujoco_warp")
+    small = {
+        **SMALL,
+        "clips": "smoke:trot",
+        "backend": "warp",
+        "num_envs": 4,
+        "iterations": 8,
+        "eval": {"interval": 100},
+        "ppo": {"n_steps": 8, "batch_size": 32, "n_epochs": 2},
+    }
+    run, before, resumed_from = _train_then_kill(tmp_path, small, checkpoint=3)
+    metrics = run / "metrics.csv"
+    done = subprocess.run(_bench("train", "--resume", str(run)), capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    after = pd.read_csv(metrics)
+    assert after["iteration"].tolist() == list(range(1, small["iterations"] + 1))
+    pd.testing.assert_frame_equal(after.iloc[:resumed_from], before.iloc[:resumed_from])
+    assert json.loads((run / "status.json").read_text())["state"] == "finished"
     assert (run / "eval" / "final.csv").exists()
 
 
