@@ -169,3 +169,150 @@ def test_a_randomised_device_run_logs_its_draws_and_resumes_exactly(tmp_path):
     run = copy_run(base, tmp_path / "resumed", keep_up_to=2)
     train(config, run, resume=True, progress=False, final_evaluation=False)
     assert_same_tables(base, run)
+
+
+def test_sb3s_update_is_the_same_on_the_device_buffer(motions):
+    """PPO.train on DeviceRolloutBuffer and on SB3's RolloutBuffer, from the same weights and
+    the same rollout, in one full-batch minibatch (so the sample order cannot matter), moves
+    the weights the same way: the device learner's update is SB3's."""
+    pytest.importorskip("mujoco_warp")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
+
+    from quadmimic.agents.device_ppo import DevicePPO
+    from quadmimic.agents.device_vec_env import DeviceVecEnv
+    from quadmimic.agents.vec_env import ImitationVecEnv
+    from quadmimic.envs import make
+    from quadmimic.envs.config import TaskConfig
+    from quadmimic.envs.device_env import DeviceImitationEnv
+
+    n, steps = 3, 4
+    settings = {"n_steps": steps, "batch_size": n * steps, "n_epochs": 1, "seed": 7}
+    device_env = DeviceVecEnv(DeviceImitationEnv(TaskConfig(), motions, n, seed=0))
+    host_env = ImitationVecEnv(make("a1_imitation", motions, num_envs=n, backend="mujoco"))
+    models = [
+        DevicePPO("MlpPolicy", device_env, **settings),
+        PPO("MlpPolicy", host_env, **settings),
+    ]
+    for model in models:
+        model.set_logger(configure(None, []))
+        model._current_progress_remaining = 1.0
+    before = [p.detach().clone() for p in models[1].policy.parameters()]
+    for a, b in zip(models[0].policy.parameters(), before, strict=True):
+        assert torch.equal(a.detach(), b)  # same seed, same initial weights
+    rng = np.random.default_rng(3)
+    size = device_env.observation_space.shape[0]
+    for _ in range(steps):
+        obs = rng.normal(size=(n, size)).astype(np.float32)
+        actions = rng.normal(0.0, 0.3, (n, 12)).astype(np.float32)
+        rewards = rng.normal(size=n).astype(np.float32)
+        starts = (rng.random(n) < 0.3).astype(np.float32)
+        with torch.no_grad():
+            values, log_prob, _ = models[1].policy.evaluate_actions(
+                torch.as_tensor(obs), torch.as_tensor(actions)
+            )
+        models[0].rollout_buffer.add(
+            *(torch.as_tensor(x) for x in (obs, actions, rewards, starts)), values, log_prob
+        )
+        models[1].rollout_buffer.add(obs, actions, rewards, starts, values, log_prob)
+    last = torch.as_tensor(rng.normal(size=(n, 1)).astype(np.float32))
+    dones = np.zeros(n, dtype=bool)
+    models[0].rollout_buffer.compute_returns_and_advantage(last, torch.as_tensor(dones))
+    models[1].rollout_buffer.compute_returns_and_advantage(last, dones)
+    for model in models:
+        model.train()
+    moved = 0.0
+    for a, b, old in zip(
+        models[0].policy.parameters(), models[1].policy.parameters(), before, strict=True
+    ):
+        np.testing.assert_allclose(a.detach().numpy(), b.detach().numpy(), rtol=1e-5, atol=1e-6)
+        moved = max(moved, float((b.detach() - old).abs().max()))
+    assert moved > 1e-5  # the update did move the weights
+    logged = [m.logger.name_to_value for m in models]
+    for key in ("train/value_loss", "train/policy_gradient_loss", "train/explained_variance"):
+        assert logged[0][key] == pytest.approx(logged[1][key], rel=1e-4, abs=1e-6), key
+    device_env.close()
+    host_env.close()
+
+
+def test_a_device_rollout_is_sb3s_rollout_of_the_same_envs(motions):
+    """DevicePPO.collect_rollouts against SB3's own, from the same weights, the same action
+    samples and the same first episodes (the device env and the numpy task on warp): the
+    buffers agree to float32 up to and including the step where every episode hits its time
+    limit, whose reward carries the critic's value of the terminal observation."""
+    pytest.importorskip("mujoco_warp")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import configure
+
+    class Quiet(BaseCallback):
+        def _on_step(self) -> bool:
+            return True
+
+    from quadmimic.agents.device_ppo import DevicePPO
+    from quadmimic.agents.device_vec_env import DeviceVecEnv
+    from quadmimic.agents.vec_env import ImitationVecEnv
+    from quadmimic.envs import make
+    from quadmimic.envs.config import TaskConfig, override
+    from quadmimic.envs.device_env import DeviceImitationEnv
+    from quadmimic.envs.sampling import UniformClipSampler
+
+    n, limit, steps = 3, 5, 6
+    config = override(TaskConfig(), {"episode_length_s": limit * 0.02})
+    device_env = DeviceVecEnv(
+        DeviceImitationEnv(config, motions, n, sampler=UniformClipSampler(len(motions)), seed=4)
+    )
+    host_env = ImitationVecEnv(
+        make(
+            "a1_imitation",
+            motions,
+            num_envs=n,
+            backend="warp",
+            config=config,
+            sampler=UniformClipSampler(len(motions)),
+            seed=4,
+        )
+    )
+    settings = {"n_steps": steps, "batch_size": n * steps, "seed": 7}
+    models = [
+        DevicePPO("MlpPolicy", device_env, **settings),
+        PPO("MlpPolicy", host_env, **settings),
+    ]
+    buffers = []
+    for model in models:
+        model.set_logger(configure(None, []))
+        _, callback = model._setup_learn(n * steps, Quiet())
+        torch.manual_seed(11)  # the same action samples for both
+        assert model.collect_rollouts(model.env, callback, model.rollout_buffer, steps)
+        buffers.append(model.rollout_buffer)
+    device, host = buffers
+
+    def rows(buffer, name):
+        data = getattr(buffer, name) if name in ("values", "returns") else None
+        if data is None:
+            data = buffer.tensors[name] if hasattr(buffer, "tensors") else getattr(buffer, name)
+        return np.asarray(data.numpy() if isinstance(data, torch.Tensor) else data)[:limit]
+
+    starts = rows(device, "episode_starts"), rows(host, "episode_starts")
+    np.testing.assert_array_equal(starts[0], starts[1])
+    # Rows of an env's first episode: a later one is drawn from the queue on the device and
+    # by the sampler at once on the host, another clip.
+    first = np.cumsum(starts[1][1:], axis=0) == 0
+    first = np.concatenate([np.ones((1, n), dtype=bool), first])
+    assert first.sum() >= 3 * n  # 14 of the 15 rows here
+    for name, tol in (
+        ("observations", 2e-4),
+        ("actions", 1e-5),
+        ("log_probs", 1e-4),
+        ("values", 1e-4),
+        # Row limit - 1 holds r + γ V(terminal obs) on both paths: SB3 per env, DevicePPO
+        # in one batched pass.
+        ("rewards", 2e-4),
+    ):
+        np.testing.assert_allclose(
+            rows(device, name)[first], rows(host, name)[first], atol=tol, err_msg=name
+        )
+    ended = device.tensors["episode_starts"][1 : limit + 1].numpy().any(axis=0)
+    assert ended.all()  # every env's first episode ended inside the rollout
+    device_env.close()
+    host_env.close()
