@@ -20,8 +20,9 @@ jobs:
           python-version: "3.11"
       # torch pinned first (the project caps it); a runner with a CPU-only wheel index can set
       # PIP_EXTRA_INDEX_URL in the repository's variables to skip the CUDA download.
+      # The gpu extra: the device path's slow learning test runs on Warp's CPU device.
       - name: install
-        run: pip install "torch==2.13.0" -e ".[dev,browser]"
+        run: pip install "torch==2.13.0" -e ".[dev,browser,gpu]"
       # The runner's preinstalled Chrome drives the browser test (never `playwright install`).
       - name: tests, slow ones included
         run: QUADMIMIC_CHROMIUM="$(command -v google-chrome || command -v chromium)" pytest

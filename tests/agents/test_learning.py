@@ -4,9 +4,15 @@ At iteration 0 the deterministic policy (zero offsets = standing) survives the c
 CoM error of 2.5 m: the reference walks away. A trainer that does not learn (no gradient
 step, wrong advantage sign, observations shuffled, actions ignored) stays there; the working
 one gets under 0.5 m within ~100 iterations (320 k env steps, about 1.5 min here).
+
+The device path (warp: the task on the device, DevicePPO) must learn the same way; on Warp's
+CPU device its run takes about 16 min, so it is a slow test (nightly, which installs the
+``gpu`` extra).
 """
 
 from __future__ import annotations
+
+import pytest
 
 from quadmimic.agents.config import train_config
 from quadmimic.agents.trainer import train
@@ -15,10 +21,15 @@ ITERATIONS = 100
 THRESHOLD_M = 1.0
 
 
-def test_ppo_learns_to_follow_the_trot(tmp_path):
+@pytest.mark.parametrize(
+    "backend", ["mujoco", pytest.param("warp", marks=pytest.mark.slow)], ids=lambda b: b
+)
+def test_ppo_learns_to_follow_the_trot(tmp_path, backend):
+    if backend == "warp":
+        pytest.importorskip("mujoco_warp")
     config = train_config(
         {"clips": "trot", "iterations": ITERATIONS, "checkpoint_every": ITERATIONS},
-        {"sampler.name": "uniform", "eval.interval": 10, "seed": 0},
+        {"sampler.name": "uniform", "eval.interval": 10, "seed": 0, "backend": backend},
     )
     result = train(config, tmp_path / "run", progress=False)
     evals = result.metrics.dropna(subset=["eval/com_error"])
