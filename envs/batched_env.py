@@ -19,7 +19,13 @@ from quadmimic.envs.observation import ObservationLayout, observation
 from quadmimic.envs.randomizer import Randomizer
 from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformClipSampler
 from quadmimic.envs.state import STATE_SIZE, check_saved_arrays, pack_state, unpack_state
-from quadmimic.envs.task import query_window, reward_terms, robot_features, tracking_errors
+from quadmimic.envs.task import (
+    early_termination,
+    query_window,
+    reward_terms,
+    robot_features,
+    tracking_errors,
+)
 
 
 @dataclass
@@ -164,14 +170,7 @@ class BatchedImitationEnv:
         errors = tracking_errors(features, ref)
         reward = sum(terms.values())
 
-        terminated = contacts.bad_contact & self.config.early_termination
-        bounds = self.config.termination
-        if bounds.com_error is not None:
-            terminated = terminated | (errors["com"] > bounds.com_error)
-        if bounds.orientation_error is not None:
-            terminated = terminated | (errors["orientation"] > bounds.orientation_error)
-        if bounds.feet_error is not None:
-            terminated = terminated | (errors["feet"] > bounds.feet_error)
+        terminated = early_termination(self.config, contacts.bad_contact, errors)
         clip_over = times >= self.motions.duration[self.clip_ids] - 1e-9
         truncated = ~terminated & ((self.steps >= self.config.max_episode_steps) | clip_over)
         diverged = contacts.diverged

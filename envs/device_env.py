@@ -43,6 +43,7 @@ from quadmimic.envs.sampling import ClipSampler, StartTimeSampler, UniformClipSa
 from quadmimic.envs.state import STATE_SIZE, check_saved_arrays, pack_state, unpack_state
 from quadmimic.envs.task import (
     REWARD_TERMS,
+    early_termination,
     query_window,
     reward_terms,
     robot_features,
@@ -324,15 +325,7 @@ class DeviceImitationEnv:
         errors = tracking_errors(features, ref)
         obs = self._noisy(observation(state, features, window, config.observation_frame))
 
-        terminated = bad_contact & config.early_termination
-        bounds = config.termination
-        for name, bound in (
-            ("com", bounds.com_error),
-            ("orientation", bounds.orientation_error),
-            ("feet", bounds.feet_error),
-        ):
-            if bound is not None:
-                terminated = terminated | (errors[name] > bound)
+        terminated = early_termination(config, bad_contact, errors)
         clip_over = times >= self._durations[self.clip_ids] - 1e-9
         truncated = ~terminated & ((self.steps >= config.max_episode_steps) | clip_over)
         # A diverged env earns nothing and ends truncated, as on the CPU.

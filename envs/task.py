@@ -19,7 +19,7 @@ import numpy as np
 from quadmimic.assets.array_ops import namespace
 from quadmimic.assets.robot.kinematics import Kinematics, com_velocity, forward_kinematics
 from quadmimic.assets.robot.model import RobotDescription
-from quadmimic.envs.config import RewardConfig
+from quadmimic.envs.config import RewardConfig, TaskConfig
 from quadmimic.envs.motion_library import MotionLibrary
 from quadmimic.envs.state import MotionState, SimState
 
@@ -94,3 +94,19 @@ def tracking_errors(features: RobotFeatures, ref: MotionState) -> dict[str, np.n
         "orientation": xp.arccos(cos_angle),
         "feet": xp.linalg.norm(ref.feet - kin.feet, axis=2).mean(axis=1),
     }
+
+
+def early_termination(config: TaskConfig, bad_contact: np.ndarray, errors: dict) -> np.ndarray:
+    """(N,) bool: episodes that end now, by a forbidden contact (when ``early_termination``
+    is on) or by a tracking error of :func:`tracking_errors` beyond its bound in
+    ``config.termination``."""
+    terminated = bad_contact & config.early_termination
+    bounds = config.termination
+    for name, bound in (
+        ("com", bounds.com_error),
+        ("orientation", bounds.orientation_error),
+        ("feet", bounds.feet_error),
+    ):
+        if bound is not None:
+            terminated = terminated | (errors[name] > bound)
+    return terminated

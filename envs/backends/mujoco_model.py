@@ -160,20 +160,31 @@ def qpos_qvel_of(state) -> tuple[np.ndarray, np.ndarray]:
 
 
 def state_of(qpos: np.ndarray, qvel: np.ndarray):
-    """The :class:`~quadmimic.envs.state.SimState` of (n, 19) qpos and (n, 18) qvel (copies,
-    float64)."""
+    """The :class:`~quadmimic.envs.state.SimState` of (n, 19) qpos and (n, 18) qvel: for numpy
+    arrays, float64 copies; for torch tensors, views in their dtype on their device (all but
+    the angular velocity, which is computed), which the next write to them changes."""
+    from quadmimic.assets.array_ops import namespace
     from quadmimic.assets.robot.rotations import quat_to_matrix
     from quadmimic.envs.state import SimState
 
-    qpos, qvel = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+    xp = namespace(qpos, qvel)
+    copies = xp is np
+    if copies:
+        qpos, qvel = np.asarray(qpos, dtype=np.float64), np.asarray(qvel, dtype=np.float64)
+
+    def take(view):
+        return view.copy() if copies else view
+
+    # MuJoCo's free joint keeps the angular velocity in the body frame; the task's is
+    # world-frame.
     rot = quat_to_matrix(qpos[:, 3:7])
     return SimState(
-        base_pos=qpos[:, :3].copy(),
-        base_quat=qpos[:, 3:7].copy(),
-        joint_pos=qpos[:, 7:].copy(),
-        base_lin_vel=qvel[:, :3].copy(),
-        base_ang_vel=np.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
-        joint_vel=qvel[:, 6:].copy(),
+        base_pos=take(qpos[:, :3]),
+        base_quat=take(qpos[:, 3:7]),
+        joint_pos=take(qpos[:, 7:]),
+        base_lin_vel=take(qvel[:, :3]),
+        base_ang_vel=xp.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
+        joint_vel=take(qvel[:, 6:]),
     )
 
 

@@ -26,10 +26,8 @@ import os
 import numpy as np
 import warp as wp
 
-from quadmimic.assets.array_ops import namespace
 from quadmimic.assets.robot.a1 import NOMINAL_POSE
 from quadmimic.assets.robot.kinematics import standing_height
-from quadmimic.assets.robot.rotations import quat_to_matrix
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
 from quadmimic.envs.backends.mujoco_model import (
     SENSOR_FLOOR_ALL,
@@ -193,38 +191,28 @@ class WarpBackend:
         """:meth:`get_state` as float32 torch tensors on the Warp device, no host copy (needs
         torch). All fields but the angular velocity are views of the device arrays: the next
         step or ``set_state`` changes them, so clone what must outlive it."""
-        qpos, qvel = self._tensor("qpos"), self._tensor("qvel")
-        xp = namespace(qpos)
-        # MuJoCo's free joint keeps the angular velocity in the body frame; the task's is
-        # world-frame (as state_of makes it).
-        rot = quat_to_matrix(qpos[:, 3:7])
-        return SimState(
-            base_pos=qpos[:, :3],
-            base_quat=qpos[:, 3:7],
-            joint_pos=qpos[:, 7:],
-            base_lin_vel=qvel[:, :3],
-            base_ang_vel=xp.einsum("nij,nj->ni", rot, qvel[:, 3:6]),
-            joint_vel=qvel[:, 6:],
-        )
+        return state_of(self._tensor("qpos"), self._tensor("qvel"))
 
     def set_state_tensors(self, rows, state: SimState) -> None:
         """Worlds where the (N,) bool tensor ``rows`` is set take ``state`` (N rows, float32
         tensors on the device; the other rows are ignored), time and warm start cleared."""
+        self._write_tensors(rows, *qpos_qvel_of(state))
+
+    def _write_tensors(self, rows, qpos, qvel) -> None:
+        """:meth:`_write` on the device: worlds where ``rows`` is set take rows of ``qpos`` /
+        ``qvel`` (tensors or numbers), time and warm start cleared."""
         import torch
 
-        qpos, qvel = qpos_qvel_of(state)
-        rows = rows[:, None]
+        mask = rows[:, None]
         for name, new in (("qpos", qpos), ("qvel", qvel), ("qacc_warmstart", 0.0)):
             view = self._tensor(name)
-            view.copy_(torch.where(rows, new, view))
-        self._tensor("time").masked_fill_(rows[:, 0], 0.0)
+            view.copy_(torch.where(mask, new, view))
+        self._tensor("time").masked_fill_(rows, 0.0)
 
     def step_tensors(self, targets):
         """:meth:`step` with (N, 12) float32 targets on the device; returns ``bad_contact``,
         ``foot_contact``, ``diverged`` as bool tensors on the device, diverged worlds parked
         (as :meth:`step` does), with no host copy."""
-        import torch
-
         self._tensor("ctrl").copy_(targets)
         # Warp launches on its own stream, torch on CUDA's legacy default stream. Warp's
         # streams are blocking, so the two are ordered with no host sync; torch's default
@@ -234,11 +222,7 @@ class WarpBackend:
         diverged = diverged_rows(qpos, qvel, self.params.max_joint_speed)
         diverged |= self._tensor("overflow") != 0
         parked, feet = self._device_constants(qpos)
-        keep = ~diverged[:, None]
-        qpos.copy_(torch.where(keep, qpos, parked))
-        qvel.masked_fill_(~keep, 0.0)
-        self._tensor("qacc_warmstart").masked_fill_(~keep, 0.0)
-        self._tensor("time").masked_fill_(diverged, 0.0)
+        self._write_tensors(diverged, parked, 0.0)  # as _park does on the host
         sensors = self._tensor("sensordata")
         bad = (self._tensor("bad") != 0) & ~diverged
         return bad, sensors[:, feet] > 0.5, diverged
