@@ -20,7 +20,7 @@ import torch
 
 from quadmimic.envs.backends.base import EnvParams
 from quadmimic.envs.randomization import RandomizationConfig
-from quadmimic.envs.randomizer import Randomizer
+from quadmimic.envs.randomizer import Randomizer, episode_values
 from quadmimic.envs.state import check_saved_arrays
 
 _NEVER = np.iinfo(np.int64).max
@@ -152,21 +152,16 @@ class DeviceRandomizer:
 
     def episode_values(self) -> dict[str, torch.Tensor]:
         """Each env's current draws under :attr:`keys` (``Randomizer.episode_values``)."""
-        p, out = self.params, {}
-        columns = {
-            "friction": p[:, 0],
-            "added_mass": p[:, 1],
-            "com_offset": torch.linalg.vector_norm(p[:, 2:5], dim=1),
-            "kp_scale": p[:, 5],
-            "kd_scale": p[:, 6],
-            "motor_strength": p[:, 7],
-            "latency_ms": self.latency_steps * (self.control_dt * 1000.0),
-            "pushes": self.pushes.to(torch.float64),
-            "push_speed": self.push_speed,
-        }
-        for key in self.keys:
-            out[key] = columns[key[len("randomization/") :]]
-        return out
+        p = self.params
+        params = EnvParams(p[:, 0], p[:, 1], p[:, 2:5], p[:, 5], p[:, 6], p[:, 7])
+        return episode_values(
+            self.config,
+            params,
+            self.latency_steps,
+            self.pushes,
+            self.push_speed,
+            self.control_dt,
+        )
 
     # -- resume ------------------------------------------------------------------------------
     def state_dict(self) -> dict[str, np.ndarray]:

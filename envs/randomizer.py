@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadmimic.assets.array_ops import namespace
 from quadmimic.envs.backends.base import EnvParams, PhysicsBackend
 from quadmimic.envs.randomization import RandomizationConfig
 from quadmimic.envs.state import check_saved_arrays
@@ -133,24 +134,14 @@ class Randomizer:
     # -- logging and resume -----------------------------------------------------------------
     def episode_values(self) -> dict[str, np.ndarray]:
         """Each env's current draws under ``randomization/<name>`` (the terms that are on)."""
-        cfg, p, out = self.config, self.params, {}
-        names = (
-            ("friction_range", "friction", p.friction),
-            ("added_mass_range", "added_mass", p.added_mass),
-            ("com_offset_range", "com_offset", np.linalg.norm(p.com_offset, axis=1)),
-            ("kp_scale_range", "kp_scale", p.kp_scale),
-            ("kd_scale_range", "kd_scale", p.kd_scale),
-            ("motor_strength_range", "motor_strength", p.motor_strength),
+        return episode_values(
+            self.config,
+            self.params,
+            self.latency_steps,
+            self.pushes,
+            self.push_speed,
+            self.control_dt,
         )
-        for field_name, key, values in names:
-            if getattr(cfg, field_name) is not None:
-                out[f"randomization/{key}"] = values
-        if cfg.latency_ms_range is not None:
-            out["randomization/latency_ms"] = self.latency_steps * self.control_dt * 1000.0
-        if cfg.push_velocity_range is not None:
-            out["randomization/pushes"] = self.pushes.astype(np.float64)
-            out["randomization/push_speed"] = self.push_speed.copy()
-        return out
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """The draws and queues of the running episodes (empty when every term is off)."""
@@ -197,3 +188,36 @@ class Randomizer:
         self.push_speed[:] = state["rand/push_speed"]
         if self.config.physical:
             backend.set_env_params(np.arange(self.num_envs), self.params)
+
+
+def episode_values(
+    config: RandomizationConfig,
+    params: EnvParams,
+    latency_steps: np.ndarray,
+    pushes: np.ndarray,
+    push_speed: np.ndarray,
+    control_dt: float,
+) -> dict[str, np.ndarray]:
+    """The draws of the episodes running now under ``randomization/<name>``, the terms that
+    are on, in a fixed order (numpy arrays, or torch tensors on the device env): the CoM
+    offset as its length, the latency in ms, the pushes as a float count and summed speed."""
+    xp = namespace(params.friction, push_speed)
+    p, out = params, {}
+    names = (
+        ("friction_range", "friction", p.friction),
+        ("added_mass_range", "added_mass", p.added_mass),
+        ("com_offset_range", "com_offset", xp.linalg.norm(p.com_offset, axis=1)),
+        ("kp_scale_range", "kp_scale", p.kp_scale),
+        ("kd_scale_range", "kd_scale", p.kd_scale),
+        ("motor_strength_range", "motor_strength", p.motor_strength),
+    )
+    for field_name, key, values in names:
+        if getattr(config, field_name) is not None:
+            out[f"randomization/{key}"] = values
+    if config.latency_ms_range is not None:
+        latency = xp.astype(latency_steps, xp.float64)
+        out["randomization/latency_ms"] = latency * control_dt * 1000.0
+    if config.push_velocity_range is not None:
+        out["randomization/pushes"] = xp.astype(pushes, xp.float64)
+        out["randomization/push_speed"] = xp.astype(push_speed, xp.float64)
+    return out
