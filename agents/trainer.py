@@ -57,7 +57,7 @@ def build_training_env(config: TrainConfig, motions: MotionLibrary | None = None
     (``motions``: the clips already loaded, else loaded from ``config.clips``); on the device
     path (:func:`~quadmimic.agents.ppo.on_device`) the device env and its view."""
     motions = motions if motions is not None else MotionLibrary.from_clip_set(config.clips)
-    sampler = make_sampler(config.sampler, len(motions))
+    sampler = make_sampler(config.sampler, len(motions), motions.sampling_weights())
     if on_device(config):
         # The task on the device where the physics is, stepped by DevicePPO.
         from quadmimic.agents.device_vec_env import DeviceVecEnv

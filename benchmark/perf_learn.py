@@ -8,6 +8,12 @@
   iterations). Target: 15 min and 3 M env steps.
 - ``nightly``: the ``nightly`` clip set with AMS for a fixed wall-clock budget (60 min), then
   every clip evaluated: clips survived and clips tracked.
+- ``generalize``: a paper-style generated set for a budget, then the held-out validation clips
+  and the star trace at three frictions.
+- ``real``: one policy on the real training split (``real_train``, weighted) plus the generated
+  set of ``generalize``, for a budget (120 min), then per clip on the real training clips,
+  the held-out real clips (``real_heldout``), the 47 validation clips and the star at
+  μ 0.3 / 0.8 / 1.5.
 
 ``--backend warp`` runs every part on the device path (the task on the device, DevicePPO) at
 :data:`DEVICE_SCALE` (``-o`` overrides it, in every part); ``speed`` then measures the
@@ -271,6 +277,88 @@ def _generalize(
     }
 
 
+REAL_WEIGHT = 3
+"""Each real training clip weighs this many generated clips in the sampler: 11 real clips
+beside 196 generated ones would otherwise get 5 % of the draws of the set they must still be
+learnt from (AMS spreads its unsuccessful share evenly over the clips in it)."""
+REAL_TRAIN_CLIPS = f"real_train*{REAL_WEIGHT}+{GENERALIZE_TRAIN_CLIPS}"
+
+
+def _clip_rows(per_clip) -> list[dict[str, Any]]:
+    """One row per clip: survived, tracked, when it ended and its mean CoM error."""
+    return [
+        {
+            "clip": str(row["clip"]),
+            "survived": bool(row["survived"]),
+            "tracked": bool(row["tracked"]),
+            "end_time_s": round(float(row["end_time_s"]), 2),
+            "com_error": round(float(row["com_error_mean"]), 4),
+        }
+        for _, row in per_clip.iterrows()
+    ]
+
+
+def _counts(rows: list[dict[str, Any]]) -> dict[str, int]:
+    return {
+        "clips": len(rows),
+        "survived": sum(r["survived"] for r in rows),
+        "tracked": sum(r["tracked"] for r in rows),
+    }
+
+
+def _real(
+    out: Path,
+    minutes: float,
+    clips: str,
+    recipe: str = "tracking",
+    overrides: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Train on ``clips`` (real training split + generated) for ``minutes``, then evaluate
+    per clip on the real training clips, the held-out real clips, the validation clips and
+    the star at :data:`GENERALIZE_FRICTIONS`."""
+    config = _budget_config(clips, recipe, overrides, seed)
+    began = time.perf_counter()
+    result = train(
+        config,
+        out / f"real-{recipe}-s{seed}",
+        progress=None,
+        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
+        final_evaluation=False,
+    )
+    train_wall = time.perf_counter() - began
+    loaded: dict = {}
+    sets = {}
+    for name, spec in (
+        ("real_train", "real_train"),
+        ("real_heldout", "real_heldout"),
+        ("validation", "validation:random_mixed"),
+    ):
+        evaluation = evaluate_run(result.run, clips=spec, tag=name, loaded=loaded)
+        rows = _clip_rows(evaluation.per_clip)
+        sets[name] = {**_counts(rows), "per_clip": rows}
+    star = {}
+    for mu in GENERALIZE_FRICTIONS:
+        evaluation = evaluate_run(
+            result.run, clips="validation:star", friction=mu, tag=f"star-mu{mu:g}", loaded=loaded
+        )
+        star[f"{mu:g}"] = _clip_rows(evaluation.per_clip)[0]
+    return {
+        "recipe": recipe,
+        "seed": seed,
+        "train_clips": clips,
+        "overrides": {k: str(v) for k, v in (overrides or {}).items()},
+        "minutes": minutes,
+        "train_wall_s": round(train_wall, 1),
+        "wall_s": round(time.perf_counter() - began, 1),
+        "iterations": result.iterations,
+        "env_steps": int(result.metrics["timesteps"].iloc[-1]),
+        **sets,
+        "star": star,
+        "run": str(result.run.path),
+    }
+
+
 def run(
     only: str | None = None,
     trot_minutes: float = 20.0,
@@ -284,6 +372,8 @@ def run(
     generalize_minutes: float = 60.0,
     generalize_clips: str = GENERALIZE_TRAIN_CLIPS,
     backend: str = "mujoco",
+    real_minutes: float = 120.0,
+    real_clips: str = REAL_TRAIN_CLIPS,
 ) -> dict[str, Any]:
     """The parts of ``only`` (None: speed, trot and nightly) on ``backend``; a device backend
     trains at :data:`DEVICE_SCALE` with ``overrides`` on top in every part."""
@@ -313,6 +403,8 @@ def run(
             result["generalize"] = _generalize(
                 out, generalize_minutes, generalize_clips, recipe, overrides, seed
             )
+        if only == "real":
+            result["real"] = _real(out, real_minutes, real_clips, recipe, overrides, seed)
     return result
 
 
@@ -375,5 +467,30 @@ def render(result: dict[str, Any]) -> str:
             lines.append(
                 f"  40 s star at μ {mu}: {'tracked' if star['tracked'] else 'not tracked'}, "
                 f"ended at {star['end_time_s']} s, mean CoM error {star['com_error']:.3f} m"
+            )
+    if "real" in result:
+        r = result["real"]
+        lines.append(
+            f"real: recipe {r['recipe']}, seed {r['seed']}, trained on {r['train_clips']} for "
+            f"{r['minutes']:g} min ({r['iterations']} iterations, {r['env_steps'] / 1e6:.1f} M "
+            "env steps)"
+        )
+        for name in ("real_train", "real_heldout", "validation"):
+            part = r[name]
+            lines.append(
+                f"  {name}: {part['tracked']}/{part['clips']} tracked, "
+                f"{part['survived']}/{part['clips']} survived"
+            )
+            if name != "validation":
+                for row in part["per_clip"]:
+                    lines.append(
+                        f"    {row['clip']:<18} {'tracked' if row['tracked'] else '-':<8} "
+                        f"{'survived' if row['survived'] else 'ended at ' + str(row['end_time_s'])}"
+                        f"  CoM {row['com_error']:.3f} m"
+                    )
+        for mu, row in r["star"].items():
+            lines.append(
+                f"  40 s star at μ {mu}: {'tracked' if row['tracked'] else 'not tracked'}, "
+                f"ended at {row['end_time_s']} s, mean CoM error {row['com_error']:.3f} m"
             )
     return "\n".join(lines)

@@ -154,6 +154,8 @@ def _perf_learn(args: argparse.Namespace) -> int:
         generalize_minutes=args.generalize_minutes,
         generalize_clips=args.generalize_clips or perf_learn.GENERALIZE_TRAIN_CLIPS,
         backend=args.backend,
+        real_minutes=args.real_minutes,
+        real_clips=args.real_clips or perf_learn.REAL_TRAIN_CLIPS,
     )
     print(json.dumps(result) if args.json else perf_learn.render(result))
     return 0
@@ -227,7 +229,7 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     learn = perf_sub.add_parser("learn", help="training speed and time-to-learn benchmarks")
     learn.add_argument("--json", action="store_true", help="print one JSON object")
     learn.add_argument(
-        "--only", choices=["speed", "trot", "nightly", "generalize"], help="run one part"
+        "--only", choices=["speed", "trot", "nightly", "generalize", "real"], help="run one part"
     )
     learn.add_argument("--trot-minutes", type=float, default=20.0, help="trot budget")
     learn.add_argument("--nightly-minutes", type=float, default=60.0, help="nightly budget")
@@ -237,6 +239,10 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     learn.add_argument("--generalize-minutes", type=float, default=60.0)
     learn.add_argument(
         "--generalize-clips", default=None, help="training set of the generalize part"
+    )
+    learn.add_argument("--real-minutes", type=float, default=120.0, help="real part's budget")
+    learn.add_argument(
+        "--real-clips", default=None, help="training set of the real part (default: the split)"
     )
     learn.add_argument("--recipe", default="paper", help="training recipe of the nightly part")
     learn.add_argument("--seed", type=int, default=0, help="seed of the nightly part")

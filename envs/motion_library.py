@@ -83,6 +83,12 @@ class MotionLibrary:
         )
         self._tables: dict[tuple[str, Any], LibraryTables] = {}
 
+    def sampling_weights(self) -> np.ndarray | None:
+        """(num_clips,) int: each clip's weight in the clip set (``SET*N``, kept in its
+        ``info["sampling_weight"]``), or None when every clip weighs 1."""
+        weights = np.array([int(c.info.get("sampling_weight", 1)) for c in self.clips])
+        return None if (weights == 1).all() else weights
+
     @classmethod
     def from_files(cls, paths: Sequence[str | Path]) -> MotionLibrary:
         return cls([load_clip(p) for p in paths])

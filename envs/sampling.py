@@ -108,10 +108,13 @@ class ClipSampler(Protocol):
 class _SamplerBase:
     name = "base"
 
-    def __init__(self, num_clips: int):
+    def __init__(self, num_clips: int, clip_weights: np.ndarray | None = None):
         if num_clips < 1:
             raise ValueError(f"a sampler needs at least one clip, got {num_clips}")
         self.num_clips = num_clips
+        self.clip_weights = _checked_weights(clip_weights, num_clips)
+        """None (every clip alike), or (num_clips,) integer weights >= 1 from the clip set
+        (``SET*N``): a clip of weight N is drawn as if it were N clips."""
         self.draws = np.zeros(num_clips, dtype=np.int64)
         self.episode_failures = np.zeros(num_clips, dtype=np.int64)
         self.episodes = np.zeros(num_clips, dtype=np.int64)
@@ -134,7 +137,7 @@ class _SamplerBase:
         return {}
 
     def state_dict(self) -> dict[str, Any]:
-        return {
+        state = {
             "name": self.name,
             "num_clips": self.num_clips,
             "draws": self.draws.tolist(),
@@ -142,12 +145,21 @@ class _SamplerBase:
             "episode_failures": self.episode_failures.tolist(),
             "evaluations": self.evaluations,
         }
+        if self.clip_weights is not None:  # absent for unweighted sets: older states match
+            state["clip_weights"] = self.clip_weights.tolist()
+        return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state.get("name") != self.name or state.get("num_clips") != self.num_clips:
             raise ValueError(
                 f"sampler state is for {state.get('name')!r} over {state.get('num_clips')} clips; "
                 f"this run uses {self.name!r} over {self.num_clips}"
+            )
+        mine = None if self.clip_weights is None else self.clip_weights.tolist()
+        if state.get("clip_weights") != mine:
+            raise ValueError(
+                f"sampler state has clip weights {state.get('clip_weights')}; this run's clip "
+                f"set has {mine}"
             )
         self.draws = np.asarray(state["draws"], dtype=np.int64)
         self.episodes = np.asarray(state["episodes"], dtype=np.int64)
@@ -160,11 +172,20 @@ class UniformClipSampler(_SamplerBase):
 
     name = "uniform"
 
-    def __init__(self, num_clips: int, config: SamplerConfig | None = None):
-        super().__init__(num_clips)
+    def __init__(
+        self,
+        num_clips: int,
+        config: SamplerConfig | None = None,
+        clip_weights: np.ndarray | None = None,
+    ):
+        super().__init__(num_clips, clip_weights)
 
     def sample(self, num: int, rng: np.random.Generator) -> np.ndarray:
-        ids = rng.integers(0, self.num_clips, size=num)
+        if self.clip_weights is None:
+            ids = rng.integers(0, self.num_clips, size=num)
+        else:
+            p = self.clip_weights / self.clip_weights.sum()
+            ids = rng.choice(self.num_clips, size=num, p=p)
         np.add.at(self.draws, ids, 1)
         return ids
 
@@ -181,8 +202,13 @@ class AdaptiveMotionSampler(_SamplerBase):
 
     name = "ams"
 
-    def __init__(self, num_clips: int, config: SamplerConfig | None = None):
-        super().__init__(num_clips)
+    def __init__(
+        self,
+        num_clips: int,
+        config: SamplerConfig | None = None,
+        clip_weights: np.ndarray | None = None,
+    ):
+        super().__init__(num_clips, clip_weights)
         self.unsuccessful_share = (config or SamplerConfig()).unsuccessful_share
         self.successful = np.zeros(num_clips, dtype=bool)
         self.decks: dict[str, list[int]] = {"unsuccessful": [], "successful": []}
@@ -201,7 +227,10 @@ class AdaptiveMotionSampler(_SamplerBase):
             which = "unsuccessful" if use_u else "successful"
             deck = self.decks[which]
             if not deck:
-                deck.extend(rng.permutation(self.members(which)).tolist())
+                members = self.members(which)
+                if self.clip_weights is not None:  # a clip of weight N: N cards of the deck
+                    members = np.repeat(members, self.clip_weights[members])
+                deck.extend(rng.permutation(members).tolist())
             out[i] = deck.pop()
         np.add.at(self.draws, out, 1)
         return out
@@ -238,8 +267,13 @@ class PrioritizedClipSampler(_SamplerBase):
 
     name = "prioritized"
 
-    def __init__(self, num_clips: int, config: SamplerConfig | None = None):
-        super().__init__(num_clips)
+    def __init__(
+        self,
+        num_clips: int,
+        config: SamplerConfig | None = None,
+        clip_weights: np.ndarray | None = None,
+    ):
+        super().__init__(num_clips, clip_weights)
         config = config or SamplerConfig()
         self.failure_decay = config.failure_decay
         self.min_weight = config.min_weight
@@ -247,6 +281,8 @@ class PrioritizedClipSampler(_SamplerBase):
 
     def weights(self) -> np.ndarray:
         raw = self.failure_rate + self.min_weight
+        if self.clip_weights is not None:
+            raw = raw * self.clip_weights
         return raw / raw.sum()
 
     def sample(self, num: int, rng: np.random.Generator) -> np.ndarray:
@@ -280,9 +316,27 @@ SAMPLERS: dict[str, type[_SamplerBase]] = {
 }
 
 
-def make_sampler(config: SamplerConfig, num_clips: int) -> _SamplerBase:
-    """The sampler ``config.name`` over ``num_clips`` clips."""
-    return SAMPLERS[config.name](num_clips, config)
+def make_sampler(
+    config: SamplerConfig, num_clips: int, clip_weights: np.ndarray | None = None
+) -> _SamplerBase:
+    """The sampler ``config.name`` over ``num_clips`` clips (``clip_weights``: see
+    :attr:`_SamplerBase.clip_weights`)."""
+    return SAMPLERS[config.name](num_clips, config, clip_weights)
+
+
+MAX_CLIP_WEIGHT = 1000
+"""A clip set weight above this is a typo: AMS's deck holds that many cards of the clip."""
+
+
+def _checked_weights(weights: np.ndarray | None, num_clips: int) -> np.ndarray | None:
+    if weights is None:
+        return None
+    out = np.asarray(weights)
+    if out.shape != (num_clips,) or not np.issubdtype(out.dtype, np.integer):
+        raise ValueError(f"clip weights must be {num_clips} integers, got {weights!r}")
+    if out.min() < 1 or out.max() > MAX_CLIP_WEIGHT:
+        raise ValueError(f"clip weights must be in [1, {MAX_CLIP_WEIGHT}], got {out.tolist()}")
+    return None if (out == 1).all() else out.astype(np.int64)
 
 
 class StartTimeSampler:

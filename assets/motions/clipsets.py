@@ -7,7 +7,13 @@ A clip set is
   motion files, :mod:`~quadmimic.assets.motions.real`; built on first use);
 - a directory of ``.npz`` clips (in its manifest's order, if it has one) or one clip file;
 - ``SET:sel1,sel2``: the clips of ``SET`` whose motion type or name is listed, in ``SET``'s
-  order (``validation:star``, ``paper:jump``, ``smoke:trot_000``).
+  order (``validation:star``, ``paper:jump``, ``smoke:trot_000``);
+- ``real_train`` / ``real_heldout``: the fixed split of ``real``
+  (:data:`~quadmimic.assets.motions.real.TRAIN_SPLIT`, its reason in the docstring);
+- ``A+B``: the clips of ``A``, then those of ``B`` (names must stay unique);
+- ``SET*N``: ``SET`` with every clip weighing ``N`` (an integer, 1 to 1000) in the clip
+  samplers: drawn as if it were ``N`` clips (``real_train*3+nightly`` gives the 11 real clips
+  three times the draws of a generated clip). ``+`` binds loosest, then ``*``, then ``:``.
 
 Commands that act on one clip (``bench motions show``) name it by :func:`resolve_clip`: a
 clip file, or ``DATASET/CLIP`` with ``CLIP`` a file stem or clip name of a built dataset.
@@ -16,6 +22,7 @@ clip file, or ``DATASET/CLIP`` with ``CLIP`` a file stem or clip name of a built
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 from quadmimic.assets.motions.builtin import stand_clip, trot_clip
@@ -29,12 +36,39 @@ BUILTIN_SETS: dict[str, Callable[[], list[MotionClip]]] = {
 }
 
 
+MAX_WEIGHT = 1000
+"""The largest ``SET*N``: AMS deals a clip of weight N as N cards of its deck."""
+
+
 def load_clip_set(spec: str, build: bool = True) -> list[MotionClip]:
     """The clips of clip set ``spec`` (see the module docstring), in order.
 
     A dataset that is not built yet is built first, unless ``build`` is False (then
     :class:`~quadmimic.assets.motions.datasets.DatasetError`).
     """
+    if "+" in spec and not Path(spec).exists():
+        parts = spec.split("+")
+        if any(not p.strip() for p in parts):
+            raise ValueError(f"clip set {spec!r}: an empty part around '+'")
+        return require_unique_names(spec, [c for p in parts for c in load_clip_set(p, build)])
+    if "*" in spec and not Path(spec).exists():
+        base, _, factor = spec.rpartition("*")
+        if not factor.strip().isdigit() or not 1 <= int(factor) <= MAX_WEIGHT:
+            raise ValueError(
+                f"clip set {spec!r}: the weight after '*' must be an integer in [1, {MAX_WEIGHT}]"
+            )
+        weight = int(factor)
+        return [
+            replace(
+                c, info={**c.info, "sampling_weight": weight * c.info.get("sampling_weight", 1)}
+            )
+            for c in load_clip_set(base, build)
+        ]
+    from quadmimic.assets.motions import real
+
+    if spec in real.SPLITS:
+        by_name = {c.name: c for c in load_clip_set(real.REAL_DATASET, build)}
+        return [by_name[name] for name in real.SPLITS[spec]]
     base, sep, selector = spec.partition(":")
     if sep and not Path(spec).exists():
         clips = load_clip_set(base, build)

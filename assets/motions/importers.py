@@ -67,8 +67,9 @@ __all__ = ["import_motion", "laikago_config", "read_dog_keypoints", "read_motion
 
 FORMATS = ("dog-keypoints", "motion-imitation", "deepmimic")
 ROBOTS = ("laikago",)
-IMPORTER_VERSION = 2
-"""Recorded in every imported clip's info: 2 added loops, DeepMimic files and reach limits."""
+IMPORTER_VERSION = 3
+"""Recorded in every imported clip's info: 2 added loops, DeepMimic files and reach limits; 3 keeps
+every non-foot geom clear of the floor under the quality check's sag."""
 CYCLE_OFFSETS = ("file", "none", "position", "heading")
 """``file``: what the file says (dog captures: position); ``heading``: position and turn."""
 MAX_DURATION = 3600.0

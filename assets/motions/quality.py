@@ -14,6 +14,12 @@ Every metric is computed from the clip's own kinematics (batched FK over all fra
   ``JOINT_UPPER``). The policy's action space cannot reach beyond them.
 - **peak joint speed** (rad/s): the largest forward-difference joint speed.
 - **CoM height range** (m): min and max of the whole-robot centre of mass height.
+- **physical feasibility** (:mod:`quadmimic.assets.motions.feasibility`, in the simulator's
+  own MuJoCo model): the floor clearance of every non-foot collision geom (trunk, hips,
+  thighs, calves) at the reference pose, the same with the trunk sunk by ``sag_margin`` and
+  the stance feet held, and self-collision. A clip whose calf lies just above the floor
+  passes the kinematic checks and still ends every episode on the first step the PD joints
+  give.
 
 A clip passes when every metric is within :class:`QualityThresholds`; a failing clip keeps its
 numbers and lists every failed check, so callers report it instead of dropping it.
@@ -27,6 +33,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from quadmimic.assets.motions.clip import MotionClip
+from quadmimic.assets.motions.feasibility import Feasibility, feasibility
 from quadmimic.assets.robot.a1 import (
     JOINT_LOWER,
     JOINT_NAMES,
@@ -63,11 +70,23 @@ class QualityThresholds:
     """A lying A1 still has its CoM about half the trunk height (0.057 m) up."""
     com_height_max: float = 0.8
     """Well above any A1 jump."""
+    sag_margin: float = 0.02
+    """m the trunk may sink below the reference, stance feet held, with every non-foot geom
+    still clear of the floor. kp = 50 is soft: standing, the knees give under the 12.5 kg
+    trunk and the base settles 1.8 cm below the reference (tests/envs/test_timestep.py), and a
+    tracking policy sits about that low; a reference leaving less room is touched by its own
+    tracker, which the paper's contact rule terminates."""
+    check_feasibility: bool = True
+    """Run the feasibility metrics (a MuJoCo pose per frame: about 20 us a frame)."""
 
     def __post_init__(self) -> None:
         require_numbers(
-            "QualityThresholds", {f.name: getattr(self, f.name) for f in fields(self)}, minimum=0
+            "QualityThresholds",
+            {f.name: getattr(self, f.name) for f in fields(self) if f.name != "check_feasibility"},
+            minimum=0,
         )
+        if not isinstance(self.check_feasibility, bool):
+            raise ValueError("QualityThresholds.check_feasibility must be True or False")
         if self.com_height_min >= self.com_height_max:
             raise ValueError(
                 f"QualityThresholds: com_height_min ({self.com_height_min}) must be below "
@@ -88,8 +107,26 @@ class ClipQuality:
     peak_joint_speed: float
     com_height_min: float
     com_height_max: float
+    clearance: float
+    """m: the smallest floor clearance of a non-foot geom at the reference pose."""
+    clearance_geom: str
+    clearance_frame: int
+    sag_clearance: float
+    """m: the same with the trunk sunk by ``sag_margin`` (stance feet held); < 0 fails."""
+    sag_geom: str
+    sag_frame: int
+    self_collision_frames: int
+    """Frames where two robot geoms overlap; any fails."""
+    self_collision_pair: str
+    self_collision_frame: int
+    sag_margin: float
     passed: bool
     failures: tuple[str, ...]
+    """Every failed check: the kinematic ones, then the feasibility ones."""
+    kinematic_failures: tuple[str, ...] = ()
+    """The failed checks that make training on the clip meaningless (penetration, slip,
+    bounds, speed, CoM height): what :func:`require_passing_clips` refuses. A clip that is
+    only infeasible still teaches a policy everything but the moment it touches."""
 
 
 def _penetration(robot, kin, base_pos: np.ndarray) -> tuple[float, str, int]:
@@ -160,9 +197,49 @@ def check_clip(clip: MotionClip, thresholds: QualityThresholds | None = None) ->
         failures.append(f"CoM height {com_min:.3f} m < {limits.com_height_min:.3f} m")
     if com_max > limits.com_height_max:
         failures.append(f"CoM height {com_max:.3f} m > {limits.com_height_max:.3f} m")
-    metrics = (depth, slip, bound, peak_speed, com_min, com_max)  # in ClipQuality's order
+    kinematic = tuple(failures)
+    if limits.check_feasibility:
+        feasible = feasibility(
+            clip.root_pos, clip.root_quat, clip.joint_pos, limits.sag_margin, limits.contact_margin
+        )
+    else:
+        feasible = Feasibility(np.nan, "", 0, np.nan, "", 0, 0, 0.0, "", 0)
+    if feasible.sag_clearance < 0:
+        failures.append(
+            f"{feasible.sag_geom} {-feasible.sag_clearance * 1000:.1f} mm into the floor at frame "
+            f"{feasible.sag_frame} once the trunk sinks {limits.sag_margin * 1000:.0f} mm "
+            f"(sag margin; {feasible.clearance * 1000:.1f} mm least clearance at the "
+            "reference pose)"
+        )
+    if feasible.self_collision_frames:
+        failures.append(
+            f"self-collision {feasible.self_collision_pair} "
+            f"{feasible.self_collision_depth * 1000:.1f} mm deep at frame "
+            f"{feasible.self_collision_frame} ({feasible.self_collision_frames} frames)"
+        )
     return ClipQuality(
-        clip.name, clip.motion_type, clip.num_frames, *metrics, not failures, tuple(failures)
+        name=clip.name,
+        motion_type=clip.motion_type,
+        num_frames=clip.num_frames,
+        max_penetration=depth,
+        max_foot_slip=slip,
+        joint_bound_violation=bound,
+        peak_joint_speed=peak_speed,
+        com_height_min=com_min,
+        com_height_max=com_max,
+        clearance=feasible.clearance,
+        clearance_geom=feasible.clearance_geom,
+        clearance_frame=feasible.clearance_frame,
+        sag_clearance=feasible.sag_clearance,
+        sag_geom=feasible.sag_geom,
+        sag_frame=feasible.sag_frame,
+        self_collision_frames=feasible.self_collision_frames,
+        self_collision_pair=feasible.self_collision_pair,
+        self_collision_frame=feasible.self_collision_frame,
+        sag_margin=limits.sag_margin,
+        passed=not failures,
+        failures=tuple(failures),
+        kinematic_failures=kinematic,
     )
 
 
@@ -184,17 +261,22 @@ def require_passing_clips(
     Training on a clip the check fails (a root 1e30 m up, a foot through the ground) gives a
     policy and numbers that mean nothing, with exit status 0; this refuses it up front. The
     message names the first failing clip and its failed checks, how many others fail, and
-    how to train anyway.
+    how to train anyway. Only the kinematic checks gate (``thresholds`` None: the defaults
+    without the feasibility metrics, whose per-frame MuJoCo poses would add minutes to the
+    start of a run on the 701-clip set): an infeasible clip is one a policy cannot follow
+    perfectly, which the evaluation measures.
     """
-    results = check_clips(clips, thresholds)
-    failed = [r for r in results if not r.passed]
+    limits = thresholds or QualityThresholds(check_feasibility=False)
+    results = check_clips(clips, limits)
+    failed = [r for r in results if r.kinematic_failures]
     if failed:
         first = failed[0]
         others = f"; {len(failed) - 1} more of {len(results)} clips fail" if len(failed) > 1 else ""
         raise ClipQualityError(
             f"clip set {clip_set!r}: clip {first.name!r} fails the quality check "
-            f"({'; '.join(first.failures)}){others} (bench motions check {clip_set} lists "
-            f"them); to train on failing clips anyway pass {override_hint}"
+            f"({'; '.join(first.kinematic_failures)}){others} "
+            f"(bench motions check {clip_set} lists them); to train on failing clips anyway "
+            f"pass {override_hint}"
         )
     return results
 
@@ -208,6 +290,10 @@ _COLUMNS = (
     ("bound rad", ">", 9),
     ("qd rad/s", ">", 8),
     ("com z m", ">", 11),
+    ("clear mm", ">", 8),
+    ("sag mm", ">", 6),
+    ("nearest geom (sag)", "<", 18),
+    ("self", ">", 4),
     ("result", "<", 6),
 )
 
@@ -228,11 +314,21 @@ def quality_table(results: Iterable[ClipQuality]) -> str:
             f"{r.joint_bound_violation:.3f}",
             f"{r.peak_joint_speed:.1f}",
             f"{r.com_height_min:.2f}-{r.com_height_max:.2f}",
+            f"{r.clearance * 1000:.1f}",
+            f"{r.sag_clearance * 1000:.1f}",
+            f"{r.sag_geom} f{r.sag_frame}" if r.sag_geom else "-",
+            str(r.self_collision_frames),
             "ok" if r.passed else "FAIL",
         )
         lines.append("  ".join(f"{c:{a}{w}}" for c, (_, a, w) in zip(cells, _COLUMNS, strict=True)))
     failed = [r for r in results if not r.passed]
-    lines.append(f"{len(results) - len(failed)} of {len(results)} clips passed")
+    margins = sorted({r.sag_margin for r in results})
+    lines.append(
+        f"{len(results) - len(failed)} of {len(results)} clips passed "
+        f"(sag mm: least clearance of a non-foot geom with the trunk "
+        f"{', '.join(f'{m * 1000:.0f}' for m in margins)} mm low, stance feet held; "
+        "self: frames with a self-collision)"
+    )
     for r in failed:
         lines.append(f"{r.name}:")
         lines.extend(f"  - {failure}" for failure in r.failures)

@@ -10,7 +10,11 @@ that needs it says so in one line (:class:`RealMotionsMissing`).
 Laikago clips (Apache-2.0, motion_imitation). The two short dog captures and all four Laikago
 clips are single gait cycles (the Laikago ones say ``"LoopMode": "Wrap"``; the dog pace and
 trot are the cycles those were retargeted from) and are repeated to :data:`LOOP_SECONDS` with
-their cycle offsets; the four long dog sessions play once, whole (9-18 s).
+their cycle offsets; the long dog sessions play once. The four first sessions play whole
+(9-18 s), as they did before the set grew; the five added later (``dog_walk01``,
+``dog_walk02``, ``dog_walk04``, ``dog_run01``, ``dog_run02``) start at the trim points
+upstream gives them in ``dog_clips_info.txt`` (the frames before are the dog being set up),
+which :attr:`RealSource.trim` records.
 
 ``build_real()`` writes ``motions_dir()/real/<name>.npz`` and a ``manifest.json`` with each
 clip's provenance: source file (path, sha256, format, licence), importer version, loop,
@@ -58,15 +62,18 @@ class RealSource:
     """Repeat it to :data:`LOOP_SECONDS` (a single gait cycle)."""
     licence: tuple[str, str]
     """(licence file inside the folder, licence name)."""
+    trim: str | None = None
+    """``auto``: keep the frames between the trim points of ``dog_clips_info.txt``; None:
+    the whole file."""
 
     def __post_init__(self) -> None:
         if self.motion_type not in MOTION_TYPES:
             raise DatasetError(f"RealSource {self.name}: unknown motion type {self.motion_type!r}")
 
 
-def _dog(name: str, motion_type: str, loop: bool) -> RealSource:
+def _dog(name: str, motion_type: str, loop: bool, trim: str | None = None) -> RealSource:
     return RealSource(
-        f"dog_keypoints/{name}_joint_pos.txt", name, motion_type, "dog-keypoints", loop, _DOG
+        f"dog_keypoints/{name}_joint_pos.txt", name, motion_type, "dog-keypoints", loop, _DOG, trim
     )
 
 
@@ -83,11 +90,41 @@ SOURCES: tuple[RealSource, ...] = (
     _dog("dog_walk03", "imported", loop=False),
     _dog("dog_run00", "imported", loop=False),
     _dog("dog_turn00", "imported", loop=False),
+    _dog("dog_walk01", "imported", loop=False, trim="auto"),
+    _dog("dog_walk02", "imported", loop=False, trim="auto"),
+    _dog("dog_walk04", "imported", loop=False, trim="auto"),
+    _dog("dog_run01", "imported", loop=False, trim="auto"),
+    _dog("dog_run02", "imported", loop=False, trim="auto"),
     _laikago("dog_pace", "laikago_pace", "pace"),
     _laikago("dog_trot", "laikago_trot", "trot"),
     _laikago("dog_spin", "laikago_spin", "turn_left_in_place"),  # +1.74 rad per cycle
     _laikago("hopturn", "laikago_hopturn", "imported"),
 )
+
+
+TRAIN_SPLIT: tuple[str, ...] = (
+    "dog_pace",
+    "dog_walk00",
+    "dog_walk01",
+    "dog_walk03",
+    "dog_walk04",
+    "dog_run00",
+    "dog_run01",
+    "dog_turn00",
+    "laikago_pace",
+    "laikago_spin",
+    "laikago_hopturn",
+)
+"""The 11 real clips a generalist trains on (clip set ``real_train``)."""
+HELDOUT_SPLIT: tuple[str, ...] = ("dog_trot", "dog_walk02", "dog_run02", "laikago_trot")
+"""The 4 real clips it never sees (``real_heldout``), fixed before any run. One of each kind
+the training split also has, so the split measures transfer to new captures of known
+behaviours, not to unseen behaviours: a dog gait cycle (its trot; the pace trains), a long
+walking session and a run of the same capture source (the other walks and runs train), and a
+Laikago clip (its trot; pace, spin and hop-turn train). Trot is held out twice on purpose:
+the generated clips teach trotting, so the dog's and the Laikago's trot test whether that
+carries over to real trots."""
+SPLITS = {"real_train": TRAIN_SPLIT, "real_heldout": HELDOUT_SPLIT}
 
 
 def real_motions_dir() -> Path:
@@ -218,6 +255,7 @@ def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
         motion_type=source.motion_type,
         name=source.name,
         duration=LOOP_SECONDS if source.loop else None,
+        trim=source.trim,
     )
     save_clip(clip, path)
     return {
@@ -237,6 +275,8 @@ def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
         "importer_version": identity["importer_version"],
         "loop": clip.info.get("loop"),
         "reach_adjusted_frames": clip.info.get("reach_adjusted_frames", 0),
+        "clearance_adjusted_frames": clip.info.get("clearance_adjusted_frames", 0),
+        "source_frames": clip.info.get("source_frames"),
     }
 
 

@@ -47,6 +47,16 @@ Pipeline (all frames at once; loops only over legs, contact runs and solver iter
    (:mod:`quadmimic.assets.motions.retarget_speed`; ``info["reach_adjusted_frames"]``);
 8. the root is lifted wherever a foot, knee or trunk corner would still be below the ground
    (a smoothed lift that never undershoots).
+
+Step 3's refits also keep every non-foot collision geom (trunk, hips, thighs, calves) clear
+of the floor the way the quality check measures it (:mod:`quadmimic.assets.motions.
+feasibility`, the simulator's MuJoCo geoms): with the trunk sunk by the check's sag margin and
+the stance feet held, each geom must stay ``geom_clearance`` up, else its hip pair is lifted
+by the shortfall around that frame (a smooth bump over the capture's own heights, which
+straightens the legs and raises the knees, not a floor) and the fit runs again. A dog
+standing with its rear calves almost flat, which the A1's PD sag would put on the floor,
+comes out standing a little taller. ``info["clearance_adjusted_frames"]`` counts the frames
+the lift changed.
 """
 
 from __future__ import annotations
@@ -58,6 +68,8 @@ from typing import Any
 import numpy as np
 
 from quadmimic.assets.motions.clip import MotionClip
+from quadmimic.assets.motions.feasibility import pair_sag_clearance
+from quadmimic.assets.motions.quality import QualityThresholds
 from quadmimic.assets.motions.retarget_contacts import (
     clean_phases,
     run_labels,
@@ -111,8 +123,13 @@ class RetargetConfig:
     """The hips' floor for ``sit`` and ``lie`` clips, which are meant to come down."""
     knee_clearance: float = 0.02
     """A knee (calf joint) lower than this raises its hip pair's floor and the fit runs again."""
-    knee_iterations: int = 5
-    """At most this many such refits: each raises the floor by the deficit, so few suffice."""
+    knee_iterations: int = 8
+    """At most this many such refits: each raises the floor (or lifts the pair) by the
+    deficit, so few suffice."""
+    geom_clearance: float = 0.004
+    """Every non-foot geom is kept this far from the floor under the quality check's sag
+    (:attr:`~quadmimic.assets.motions.quality.QualityThresholds.sag_margin`, stance feet
+    held): the check passes with 4 mm to spare for the IK's and the smoothing's error."""
     max_joint_speed: float = 24.0
     """rad/s: a leg step faster than this (an out-of-reach foot's IK jumping off a joint
     bound) is blended away (:mod:`quadmimic.assets.motions.retarget_speed`); the generator's
@@ -175,15 +192,16 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 
 def _root_frame(
-    hips: np.ndarray, half_length: float, floor_front: np.ndarray, floor_rear: np.ndarray
+    hips: np.ndarray, half_length: float, floors: np.ndarray, lift: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Trunk position (T, 3) and rotation (T, 3, 3) from source hips, with hip floors."""
+    """Trunk position (T, 3) and rotation (T, 3, 3) from source hips, with hip floors
+    (T, 2) and then a lift (T, 2) of the front and rear hip pairs."""
     front = hips[:, :2].mean(axis=1)
     rear = hips[:, 2:].mean(axis=1)
     centre = hips.mean(axis=1)
     forward = _unit(front - rear)
-    z_front = smooth_max(centre[:, 2] + half_length * forward[:, 2], floor_front)
-    z_rear = smooth_max(centre[:, 2] - half_length * forward[:, 2], floor_rear)
+    z_front = smooth_max(centre[:, 2] + half_length * forward[:, 2], floors[:, 0]) + lift[:, 0]
+    z_rear = smooth_max(centre[:, 2] - half_length * forward[:, 2], floors[:, 1]) + lift[:, 1]
     # Pivot the trunk so the A1's hip pairs sit at the floored heights; heading is kept.
     pitch_sin = np.clip((z_front - z_rear) / (2.0 * half_length), -0.95, 0.95)
     horizontal = _unit(forward[:, :2]) * np.sqrt(1.0 - pitch_sin**2)[:, None]
@@ -257,10 +275,12 @@ def retarget_keypoints(
         cfg.sit_min_hip_height if motion_type in SIT_MOTION_TYPES else (cfg.min_hip_height)
     )
     floors = np.full((frames, 2), floor_height)  # front pair, rear pair
+    lift = np.zeros((frames, 2))
+    limits = QualityThresholds()
 
     labels = run_labels(contacts)
     for _ in range(cfg.knee_iterations + 1):
-        pos, rot = _root_frame(hips, half_length, floors[:, 0], floors[:, 1])
+        pos, rot = _root_frame(hips, half_length, floors, lift)
         quat = matrix_to_quat(rot)
         heading = _unit(rot[:, :2, 0])
         side = np.stack([-heading[:, 1], heading[:, 0], np.zeros(frames)], axis=1)
@@ -275,9 +295,16 @@ def retarget_keypoints(
         knees, _ = _knee_and_depth(robot, pos, quat, joints)
         deficit = cfg.knee_clearance - knees  # (T, 4)
         pair_deficit = np.stack([deficit[:, :2].max(1), deficit[:, 2:].max(1)], axis=1)
-        if pair_deficit.max() <= 1e-4:
+        geom_deficit = cfg.geom_clearance - pair_sag_clearance(
+            robot, pos, quat, joints, limits.sag_margin, limits.contact_margin
+        )
+        if max(pair_deficit.max(), geom_deficit.max()) <= 1e-4:
             break
-        floors = floors + cover(pair_deficit, fps) + 1e-3
+        if pair_deficit.max() > 1e-4:
+            floors = floors + cover(pair_deficit, fps) + 1e-3
+        if geom_deficit.max() > 1e-4:
+            short = np.where(geom_deficit > 1e-4, geom_deficit + 1e-3, 0.0)
+            lift = lift + cover(short, fps)
 
     # An out-of-reach foot's IK jumps off a joint bound in one frame: blend it over a few.
     joints, adjusted = limit_joint_speed(joints, fps, cfg.max_joint_speed)
@@ -294,6 +321,7 @@ def retarget_keypoints(
             "source_fps": keypoints.fps,
             "unheld_contact_frames": int((contacts & ~held).sum()),
             "reach_adjusted_frames": adjusted,
+            "clearance_adjusted_frames": int((lift > 1e-9).any(axis=1).sum()),
         }
     )
     clip = MotionClip(name, motion_type, fps, pos, quat, joints, clip_info, keypoints.source)

@@ -10,11 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadmimic.assets.robot.a1 import FOOT_LINKS, JOINT_NAMES, TRUNK_LINK
+from quadmimic.assets.robot.a1 import JOINT_NAMES, TRUNK_LINK
+from quadmimic.assets.robot.mjcf import FLOOR, FOOT_GEOMS, robot_spec
 from quadmimic.assets.robot.model import load_robot
 
-FLOOR = "floor"
-FOOT_GEOMS = tuple(name.replace("_toe", "_foot") for name in FOOT_LINKS)
 SENSOR_FLOOR_ALL = "contact_floor_robot"
 SENSOR_SELF = "contact_self"
 SENSOR_FOOT = tuple(f"contact_floor_{name}" for name in FOOT_GEOMS)
@@ -64,31 +63,17 @@ def build_model(params: MujocoModelSpec):
     import mujoco
 
     robot = load_robot()
-    spec = mujoco.MjSpec.from_file(str(robot.urdf_path))
-    spec.compiler.discardvisual = True
+    spec = robot_spec()
     spec.option.timestep = params.timestep
     spec.option.integrator = INTEGRATORS[params.integrator]
     # NaN or runaway states must surface to the env (which resets and flags that env), not be
     # silently reset to qpos0 inside mj_step.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
 
-    trunk = spec.body(TRUNK_LINK)
-    trunk.add_freejoint(name="root")
-    for link, geom_name in zip(FOOT_LINKS, FOOT_GEOMS, strict=True):
-        body = spec.body(link)
-        spheres = [g for g in body.geoms if g.type == mujoco.mjtGeom.mjGEOM_SPHERE]
-        if len(spheres) != 1:
-            raise ValueError(f"{robot.urdf_path}: expected one sphere collision on {link}")
-        spheres[0].name = geom_name
-
-    spec.worldbody.add_geom(
-        name=FLOOR,
-        type=mujoco.mjtGeom.mjGEOM_PLANE,
-        size=[0.0, 0.0, 0.05],
-        friction=[params.friction, 0.005, 0.0001],
-        priority=1,
-        solref=[params.contact_timeconst, 1.0],
-    )
+    floor = spec.geom(FLOOR)
+    floor.friction = [params.friction, 0.005, 0.0001]
+    floor.priority = 1
+    floor.solref = [params.contact_timeconst, 1.0]
     for name, effort in zip(JOINT_NAMES, robot.effort_limit, strict=True):
         act = spec.add_actuator(name=name, target=name)
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
