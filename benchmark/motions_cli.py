@@ -92,6 +92,38 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    from quadmimic.assets.motions.clipsets import load_clip_set
+    from quadmimic.envs.motion_library import MotionLibrary
+    from quadmimic.envs.replay import ReplayWindow, replay, standing_windows
+
+    _note_build(args.target)
+    motions = MotionLibrary(load_clip_set(args.target))
+    if args.standing:
+        windows = standing_windows(motions, args.seconds)
+    else:
+        windows = [
+            ReplayWindow(i, t, min(args.seconds, float(motions.duration[i]) - t))
+            for i in range(len(motions))
+            for t in args.starts
+            if t < motions.duration[i]
+        ]
+    results = replay(motions, windows, args.backend)
+    print(f"{'clip':<24} {'start s':>7} {'length s':>8}  result")
+    for r in results:
+        what = (
+            "clean" if r.clean else "diverged" if r.diverged else f"contact at {r.contact_time} s"
+        )
+        print(f"{r.clip:<24} {r.window.start:>7.2f} {r.window.seconds:>8.2f}  {what}")
+    clean = sum(r.clean for r in results)
+    kind = "standing segments" if args.standing else "windows"
+    print(
+        f"{clean} of {len(results)} {kind} clean (PD targets = the reference's joint angles, "
+        "started on the reference state; the paper's contact rule)"
+    )
+    return 0 if clean == len(results) else 1
+
+
 def _table(args: argparse.Namespace) -> int:
     from quadmimic.assets.motions import datasets
     from quadmimic.reports.tables import frame_table
@@ -137,6 +169,26 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     )
     check.add_argument("--json", action="store_true", help="print one JSON list")
     check.set_defaults(func=_check)
+
+    rep = msub.add_parser(
+        "replay",
+        help="replay each clip's joint angles as PD targets; exit 1 if a window touches",
+    )
+    rep.add_argument("target", metavar="SET", help="a clip set")
+    rep.add_argument("--seconds", type=float, default=2.0, help="length of each window")
+    rep.add_argument(
+        "--starts",
+        type=lambda text: [float(t) for t in text.split(",")],
+        default=[0.0, 2.0, 4.0, 6.0],
+        help="comma-separated clip times to start windows at (default 0,2,4,6)",
+    )
+    rep.add_argument(
+        "--standing",
+        action="store_true",
+        help="one window at the start of each standing segment (root under 0.05 m/s) instead",
+    )
+    rep.add_argument("--backend", choices=("mujoco", "pybullet"), default="mujoco")
+    rep.set_defaults(func=_replay)
 
     table = msub.add_parser("table", help="Table I (clips per motion type) from the data on disk")
     table.add_argument("name", nargs="?", default="paper", metavar="NAME|PATH")

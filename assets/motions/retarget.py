@@ -129,7 +129,8 @@ class RetargetConfig:
     geom_clearance: float = 0.004
     """Every non-foot geom is kept this far from the floor under the quality check's sag
     (:attr:`~quadmimic.assets.motions.quality.QualityThresholds.sag_margin`, stance feet
-    held): the check passes with 4 mm to spare for the IK's and the smoothing's error."""
+    held): the check passes with 4 mm to spare for the IK's and the smoothing's error. A
+    negative value never lifts (importer version 2's clips)."""
     max_joint_speed: float = 24.0
     """rad/s: a leg step faster than this (an out-of-reach foot's IK jumping off a joint
     bound) is blended away (:mod:`quadmimic.assets.motions.retarget_speed`); the generator's

@@ -82,3 +82,21 @@ def test_console_script_builds(tmp_path):
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "motions" / "smoke" / "manifest.json").is_file()
+
+
+def test_replay_of_standing_is_clean_and_of_a_sagging_calf_is_not(tmp_path, capsys, shared_motions):
+    from quadmimic.assets.motions.clip import save_clip
+    from quadmimic.assets.motions.importers import import_motion
+    from quadmimic.assets.motions.retarget import RetargetConfig
+
+    assert main(["motions", "replay", "stand", "--seconds", "1", "--starts", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "1 of 1 windows clean" in out
+    # dog_walk00's first 1.5 s retargeted as importer version 2 did: its hind calves sag
+    # onto the floor within a few control steps; as retargeted now they do not at once.
+    path = shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt"
+    old = import_motion(path, trim=(0, 90), config=RetargetConfig(geom_clearance=-1.0))
+    save_clip(old, tmp_path / "old.npz")
+    assert main(["motions", "replay", str(tmp_path / "old.npz"), "--standing"]) == 1
+    out = capsys.readouterr().out
+    assert "contact at 0." in out and "0 of 1 standing segments clean" in out

@@ -107,3 +107,41 @@ def test_samplers_by_name():
         ("prioritized", PrioritizedClipSampler),
     ):
         assert isinstance(make_sampler(SamplerConfig(name=name), 5), cls)
+
+
+def test_weights_change_nothing_when_absent_or_all_one():
+    for name in ("uniform", "ams", "prioritized"):
+        plain = make_sampler(SamplerConfig(name=name), 4)
+        ones = make_sampler(SamplerConfig(name=name), 4, np.ones(4, dtype=int))
+        assert ones.clip_weights is None
+        draws = [s.sample(50, np.random.default_rng(3)) for s in (plain, ones)]
+        np.testing.assert_array_equal(draws[0], draws[1])
+        assert "clip_weights" not in plain.state_dict()
+
+
+@pytest.mark.parametrize("name", ["uniform", "prioritized"])
+def test_a_clip_of_weight_n_is_drawn_n_times_as_often(name):
+    sampler = make_sampler(SamplerConfig(name=name), 3, np.array([4, 1, 1]))
+    ids = sampler.sample(60_000, np.random.default_rng(0))
+    share = np.bincount(ids, minlength=3) / len(ids)
+    np.testing.assert_allclose(share, [4 / 6, 1 / 6, 1 / 6], atol=0.01)
+
+
+def test_ams_deals_a_clip_of_weight_n_as_n_cards():
+    sampler = make_sampler(SamplerConfig(name="ams"), 3, np.array([3, 1, 1]))
+    ids = sampler.sample(5, np.random.default_rng(0))  # one full deck of U: 3 + 1 + 1 cards
+    assert sorted(ids.tolist()) == [0, 0, 0, 1, 2]
+    state = sampler.state_dict()
+    assert state["clip_weights"] == [3, 1, 1]
+    other = make_sampler(SamplerConfig(name="ams"), 3, np.array([2, 1, 1]))
+    with pytest.raises(ValueError, match="clip weights"):
+        other.load_state_dict(state)
+    same = make_sampler(SamplerConfig(name="ams"), 3, np.array([3, 1, 1]))
+    same.load_state_dict(state)
+    np.testing.assert_array_equal(same.clip_weights, [3, 1, 1])
+
+
+@pytest.mark.parametrize("bad", [[0, 1, 1], [1, 1], [1.5, 1, 1], [1, 1, 10_000]])
+def test_bad_weights_are_refused(bad):
+    with pytest.raises(ValueError, match="clip weights"):
+        make_sampler(SamplerConfig(name="uniform"), 3, np.array(bad))

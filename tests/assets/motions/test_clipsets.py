@@ -1,7 +1,9 @@
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
+from quadmimic.assets.motions.clip import ClipFormatError
 from quadmimic.assets.motions.clipsets import load_clip_set
 from quadmimic.envs.motion_library import MotionLibrary
 
@@ -26,3 +28,36 @@ def test_dataset_selection_as_a_library(tmp_path, monkeypatch):
     monkeypatch.setenv("QUADMIMIC_HOME", str(tmp_path))
     jumps = MotionLibrary.from_clip_set("smoke:jump")
     assert set(jumps.motion_types) == {"jump"}
+
+
+def test_sets_combine_with_plus_and_weigh_with_star():
+    mixed = load_clip_set("stand*3+trot")
+    assert [c.name for c in mixed] == ["stand", "trot_0.5mps"]
+    assert [c.info.get("sampling_weight", 1) for c in mixed] == [3, 1]
+    np.testing.assert_array_equal(MotionLibrary(mixed).sampling_weights(), [3, 1])
+    assert MotionLibrary(load_clip_set("stand+trot")).sampling_weights() is None
+    nested = load_clip_set("stand_trot:stand*2")  # '*' binds looser than ':'
+    assert [c.info["sampling_weight"] for c in nested] == [2]
+
+
+@pytest.mark.parametrize(
+    "spec, message",
+    [
+        ("stand+", "empty part"),
+        ("stand*0", "integer in"),
+        ("stand*x", "integer in"),
+        ("stand*1001", "integer in"),
+        ("stand+stand", "two clips are named"),
+    ],
+)
+def test_bad_combinations_are_one_clear_error(spec, message):
+    with pytest.raises((ValueError, ClipFormatError), match=message):
+        load_clip_set(spec)
+
+
+def test_the_real_split_is_fixed_and_disjoint():
+    from quadmimic.assets.motions import real
+
+    train, held = set(real.TRAIN_SPLIT), set(real.HELDOUT_SPLIT)
+    assert len(train) == 11 and len(held) == 4 and not train & held
+    assert train | held == {s.name for s in real.SOURCES}
