@@ -21,11 +21,13 @@ from rich.progress import (
 )
 from rich.progress import Progress as RichProgress
 
+from quadmimic.assets.quiet_import import verbosity
+
 
 class Progress:
     """Steps ``start``..``total`` (a run's iterations by default, or what ``label`` names);
     ``enabled`` defaults to whether ``stream`` (stderr) is a terminal, so logs and pipes get
-    no bar."""
+    no bar, and ``bench --quiet`` none either."""
 
     def __init__(
         self,
@@ -36,7 +38,9 @@ class Progress:
         label: str = "iteration",
     ):
         self.console = Console(file=stream or sys.stderr)
-        self.enabled = self.console.is_terminal if enabled is None else bool(enabled)
+        if enabled is None:  # on a terminal, unless ``bench --quiet``
+            enabled = self.console.is_terminal and verbosity() >= 0
+        self.enabled = bool(enabled)
         self.bar: RichProgress | None = None
         if self.enabled:
             self.bar = RichProgress(

@@ -6,6 +6,7 @@ them together and turns user errors into one line and exit status 2: the error t
 ``OSError`` (a path that is a directory, a full disk), whose message names the file.
 ``bench --debug …`` re-raises instead, with the traceback.
 
+bench [--debug] [-q | -v] COMMAND ...   (the CLI reference page lists every command's --help)
 bench info [--json]
 bench perf env [--backend mujoco|pybullet] [--json] [--seconds S] [--repeats R] [-o key=value ...]
 bench motions ...            (quadmimic.benchmark.motions_cli)
@@ -14,12 +15,16 @@ bench motions ...            (quadmimic.benchmark.motions_cli)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import importlib
 import json
+import os
 import sys
+import warnings
 
 from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.quiet_import import VERBOSITY_ENV
 from quadmimic.assets.storage import DataDirError, StorageURLError
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
@@ -94,6 +99,21 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--debug", action="store_true", help="on an error, show the traceback (re-raise)"
     )
+    loudness = parser.add_mutually_exclusive_group()
+    loudness.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="no progress bars and no warnings; results and errors still print",
+    )
+    loudness.add_argument(
+        "-v",
+        "--verbose",
+        action="count",
+        default=0,
+        help="show what is hidden by default: warnings every time, and the simulators' native "
+        "start-up lines (PyBullet's build banner, Warp's CUDA-driver message)",
+    )
     sub = parser.add_subparsers(dest="command", required=True)
 
     info = sub.add_parser("info", help="package versions, backends, data locations")
@@ -116,13 +136,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def verbosity_of(args: argparse.Namespace) -> int:
+    """-1 for ``--quiet``, else the count of ``-v``."""
+    return -1 if args.quiet else args.verbose
+
+
+@contextlib.contextmanager
+def _loudness(level: int):
+    """The verbosity in ``$QUADMIMIC_VERBOSITY`` (read where the output is made, and inherited
+    by worker processes) and the warnings filter, for one command; both restored after it."""
+    previous = os.environ.get(VERBOSITY_ENV)
+    os.environ[VERBOSITY_ENV] = str(level)
+    try:
+        with warnings.catch_warnings():
+            if level < 0:
+                warnings.simplefilter("ignore")
+            elif level > 0:
+                warnings.simplefilter("always")
+            yield
+    finally:
+        if previous is None:
+            os.environ.pop(VERBOSITY_ENV, None)
+        else:
+            os.environ[VERBOSITY_ENV] = previous
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     errors = USER_ERRORS + tuple(
         error for module in _command_modules() for error in getattr(module, "USER_ERRORS", ())
     )
     try:
-        return args.func(args)
+        with _loudness(verbosity_of(args)):
+            return args.func(args)
     except (*errors, OSError) as exc:
         # OSError last: the typed errors above say more, but a path a user gave that turns
         # out to be a directory or on a full disk is still their input, not a bug.

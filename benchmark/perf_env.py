@@ -61,12 +61,12 @@ def _raw_mujoco_rate(config: TaskConfig, seconds: float, num_envs: int) -> float
 
 
 def _raw_pybullet_rate(config: TaskConfig, seconds: float, num_envs: int) -> float:
-    import pybullet as p
-
+    from quadmimic.assets.quiet_import import import_pybullet
     from quadmimic.assets.robot.model import load_robot
     from quadmimic.envs.backends.pybullet_backend import PybulletWorld
     from quadmimic.envs.backends.pybullet_model import parked_state
 
+    p = import_pybullet()
     sim = config.sim
     world = PybulletWorld(_backend_params(config), np.arange(1))
     try:

@@ -40,9 +40,11 @@ class _Laikago:
     """The Laikago in a private pybullet DIRECT client (closed on exit)."""
 
     def __enter__(self):
-        import pybullet
         import pybullet_data
 
+        from quadmimic.assets.quiet_import import import_pybullet
+
+        pybullet = import_pybullet()
         self.p = pybullet
         self.client = pybullet.connect(pybullet.DIRECT)
         urdf = Path(pybullet_data.getDataPath()).joinpath(*LAIKAGO_URDF)

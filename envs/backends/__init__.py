@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
+from quadmimic.assets.quiet_import import native_output_silenced
 from quadmimic.envs.backends.base import BackendParams, PhysicsBackend, StepContacts
 from quadmimic.envs.state import SimState
 
@@ -49,7 +50,8 @@ def backend_import_status() -> dict[str, str]:
     for name, (module_name, class_name, engine) in BACKENDS.items():
         try:
             getattr(importlib.import_module(module_name), class_name)
-            importlib.import_module(engine)
+            with native_output_silenced():  # PyBullet's build-time banner
+                importlib.import_module(engine)
             status[name] = "ok"
         except Exception as exc:  # any import failure is what we want to report
             status[name] = f"{type(exc).__name__}: {exc}"

@@ -40,6 +40,7 @@ import weakref
 
 import numpy as np
 
+from quadmimic.assets.quiet_import import import_pybullet
 from quadmimic.assets.robot.model import load_robot
 from quadmimic.assets.robot.rotations import cross, quat_to_matrix
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
@@ -80,9 +81,7 @@ class PybulletWorld:
     """
 
     def __init__(self, params: BackendParams, slots: np.ndarray, state: np.ndarray | None = None):
-        import pybullet
-
-        self._p = pybullet
+        self._p = import_pybullet()
         self.params = params
         self.slots = np.asarray(slots, dtype=np.int64)
         self.num = len(self.slots)
@@ -441,7 +440,7 @@ class PybulletBackend:
     hidden_state = True  # contact manifolds (warm starts) outlive set_state
 
     def __init__(self, num_envs: int, params: BackendParams):
-        import pybullet  # noqa: F401  (fail here, not in a worker, when it is missing)
+        import_pybullet()  # fail here, not in a worker, when it is missing
 
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")

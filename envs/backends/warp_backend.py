@@ -26,6 +26,7 @@ import os
 import numpy as np
 import warp as wp
 
+from quadmimic.assets.quiet_import import native_output_silenced
 from quadmimic.assets.robot.a1 import NOMINAL_POSE
 from quadmimic.assets.robot.kinematics import standing_height
 from quadmimic.envs.backends.base import BackendParams, EnvParams, StepContacts
@@ -96,7 +97,8 @@ def warp_device(name: str | None = None):
     first GPU, else the CPU."""
     wp.config.quiet = True  # no banner
     wp.config.log_level = max(wp.config.log_level, wp.LOG_WARNING)  # nor a line per module
-    wp.init()
+    with native_output_silenced():  # Warp's native "no CUDA driver" line, on a CPU machine
+        wp.init()
     name = name or os.environ.get(DEVICE_ENV)
     if name is None:
         name = "cuda:0" if wp.is_cuda_available() else "cpu"
