@@ -86,3 +86,22 @@ def test_the_cli_reference_has_every_command_and_option():
 @pytest.mark.parametrize("name", ["-q", "--quiet", "-v", "--verbose", "--debug"])
 def test_the_global_flags_are_documented(name):
     assert name in markdown().split("## `bench info`")[0]
+
+
+def _slug(heading: str) -> str:
+    """The anchor MkDocs' toc extension gives a heading (its default slugify)."""
+    text = re.sub(r"[`*]", "", heading).strip().lower()
+    text = re.sub(r"[^\w\s-]", "", text)
+    return re.sub(r"[-\s]+", "-", text).strip("-")
+
+
+def test_readme_links_point_at_files_and_headings_that_exist():
+    for target in re.findall(r"\]\(([^)\s]+)\)", README):
+        if re.match(r"[a-z]+:", target):
+            continue
+        path, _, anchor = target.partition("#")
+        file = ROOT / path
+        assert file.exists(), target
+        if anchor:
+            headings = re.findall(r"^#+ (.+)$", file.read_text(), flags=re.M)
+            assert anchor in {_slug(h) for h in headings}, target
