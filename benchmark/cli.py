@@ -94,26 +94,31 @@ def _command_modules():
     return [importlib.import_module(name) for name in COMMAND_MODULES]
 
 
+QUIET_HELP = "no progress bars and no warnings; results and errors still print"
+VERBOSE_HELP = (
+    "show what is hidden by default: warnings every time, and the simulators' native "
+    "start-up lines (PyBullet's build banner, Warp's CUDA-driver message)"
+)
+
+
+def add_loudness_options(parser: argparse.ArgumentParser, command: bool = False) -> None:
+    """``-q/--quiet`` and ``-v/--verbose``, on ``bench`` and on every command, so both
+    ``bench -q run …`` and ``bench run … -q`` work. A command's copy has no default, so
+    leaving it out keeps what was given before the command."""
+    unset = {"default": argparse.SUPPRESS} if command else {}
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP, **unset)
+    group.add_argument(
+        "-v", "--verbose", action="count", help=VERBOSE_HELP, **(unset or {"default": 0})
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench", description="quadmimic benchmark suite")
     parser.add_argument(
         "--debug", action="store_true", help="on an error, show the traceback (re-raise)"
     )
-    loudness = parser.add_mutually_exclusive_group()
-    loudness.add_argument(
-        "-q",
-        "--quiet",
-        action="store_true",
-        help="no progress bars and no warnings; results and errors still print",
-    )
-    loudness.add_argument(
-        "-v",
-        "--verbose",
-        action="count",
-        default=0,
-        help="show what is hidden by default: warnings every time, and the simulators' native "
-        "start-up lines (PyBullet's build banner, Warp's CUDA-driver message)",
-    )
+    add_loudness_options(parser)
     sub = parser.add_subparsers(dest="command", required=True)
 
     info = sub.add_parser("info", help="package versions, backends, data locations")
@@ -133,6 +138,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     for module in _command_modules():
         module.register(sub, perf_sub)
+    from quadmimic.benchmark.cli_reference import walk
+
+    for command, depth in walk(parser):
+        if depth:
+            add_loudness_options(command, command=True)
     return parser
 
 
@@ -162,7 +172,10 @@ def _loudness(level: int):
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.quiet and args.verbose:  # one given before the command, the other after it
+        parser.error("argument -q/--quiet: not allowed with argument -v/--verbose")
     errors = USER_ERRORS + tuple(
         error for module in _command_modules() for error in getattr(module, "USER_ERRORS", ())
     )

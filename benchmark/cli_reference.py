@@ -61,7 +61,8 @@ def markdown(parser: argparse.ArgumentParser | None = None) -> str:
         "",
         "Generated from the argparse parsers of `benchmark/cli.py` each time the site is built",
         "(`quadmimic.benchmark.cli_reference`), so it is the `--help` of the installed code.",
-        "Global options (`--quiet`, `-v`, `--debug`) go before the command: `bench -q run …`.",
+        "`--debug` goes before the command (`bench --debug run …`); `-q` / `-v` go before or",
+        "after it (`bench -q run …`, `bench run … -q`).",
         "",
     ]
     for sub, depth in walk(parser):

@@ -14,7 +14,7 @@ import pytest
 
 from quadmimic.agents.progress import Progress
 from quadmimic.assets.quiet_import import VERBOSITY_ENV, native_output_silenced
-from quadmimic.benchmark.cli import main
+from quadmimic.benchmark.cli import build_parser, main, verbosity_of
 
 BANNER = "pybullet build time"
 
@@ -72,6 +72,28 @@ def test_verbose_lets_native_writes_through(capfd, monkeypatch):
 def test_quiet_and_verbose_exclude_each_other(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["-q", "-v", "info"])
+    assert exc.value.code == 2
+    assert "not allowed with" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("argv", "level"),
+    [
+        (["info"], 0),
+        (["-q", "info"], -1),
+        (["info", "--quiet"], -1),
+        (["-v", "perf", "env"], 1),
+        (["perf", "env", "-v"], 1),
+        (["-vv", "info"], 2),
+    ],
+)
+def test_the_flags_work_before_and_after_the_command(argv, level):
+    assert verbosity_of(build_parser().parse_args(argv)) == level
+
+
+def test_quiet_before_and_verbose_after_the_command_is_an_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["-q", "info", "-v"])
     assert exc.value.code == 2
     assert "not allowed with" in capsys.readouterr().err
 
