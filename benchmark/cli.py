@@ -6,6 +6,7 @@ them together and turns user errors into one line and exit status 2: the error t
 ``OSError`` (a path that is a directory, a full disk), whose message names the file.
 ``bench --debug …`` re-raises instead, with the traceback.
 
+bench [--debug] [-q | -v] COMMAND ...   (the CLI reference page lists every command's --help)
 bench info [--json]
 bench perf env [--backend mujoco|pybullet] [--json] [--seconds S] [--repeats R] [-o key=value ...]
 bench motions ...            (quadmimic.benchmark.motions_cli)
@@ -14,12 +15,16 @@ bench motions ...            (quadmimic.benchmark.motions_cli)
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import importlib
 import json
+import os
 import sys
+import warnings
 
 from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.quiet_import import VERBOSITY_ENV
 from quadmimic.assets.storage import DataDirError, StorageURLError
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
@@ -89,11 +94,31 @@ def _command_modules():
     return [importlib.import_module(name) for name in COMMAND_MODULES]
 
 
+QUIET_HELP = "no progress bars and no warnings; results and errors still print"
+VERBOSE_HELP = (
+    "show what is hidden by default: warnings every time, and the simulators' native "
+    "start-up lines (PyBullet's build banner, Warp's CUDA-driver message)"
+)
+
+
+def add_loudness_options(parser: argparse.ArgumentParser, command: bool = False) -> None:
+    """``-q/--quiet`` and ``-v/--verbose``, on ``bench`` and on every command, so both
+    ``bench -q run …`` and ``bench run … -q`` work. A command's copy has no default, so
+    leaving it out keeps what was given before the command."""
+    unset = {"default": argparse.SUPPRESS} if command else {}
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true", help=QUIET_HELP, **unset)
+    group.add_argument(
+        "-v", "--verbose", action="count", help=VERBOSE_HELP, **(unset or {"default": 0})
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bench", description="quadmimic benchmark suite")
     parser.add_argument(
         "--debug", action="store_true", help="on an error, show the traceback (re-raise)"
     )
+    add_loudness_options(parser)
     sub = parser.add_subparsers(dest="command", required=True)
 
     info = sub.add_parser("info", help="package versions, backends, data locations")
@@ -113,16 +138,50 @@ def build_parser() -> argparse.ArgumentParser:
 
     for module in _command_modules():
         module.register(sub, perf_sub)
+    from quadmimic.benchmark.cli_reference import walk
+
+    for command, depth in walk(parser):
+        if depth:
+            add_loudness_options(command, command=True)
     return parser
 
 
+def verbosity_of(args: argparse.Namespace) -> int:
+    """-1 for ``--quiet``, else the count of ``-v``."""
+    return -1 if args.quiet else args.verbose
+
+
+@contextlib.contextmanager
+def _loudness(level: int):
+    """The verbosity in ``$QUADMIMIC_VERBOSITY`` (read where the output is made, and inherited
+    by worker processes) and the warnings filter, for one command; both restored after it."""
+    previous = os.environ.get(VERBOSITY_ENV)
+    os.environ[VERBOSITY_ENV] = str(level)
+    try:
+        with warnings.catch_warnings():
+            if level < 0:
+                warnings.simplefilter("ignore")
+            elif level > 0:
+                warnings.simplefilter("always")
+            yield
+    finally:
+        if previous is None:
+            os.environ.pop(VERBOSITY_ENV, None)
+        else:
+            os.environ[VERBOSITY_ENV] = previous
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.quiet and args.verbose:  # one given before the command, the other after it
+        parser.error("argument -q/--quiet: not allowed with argument -v/--verbose")
     errors = USER_ERRORS + tuple(
         error for module in _command_modules() for error in getattr(module, "USER_ERRORS", ())
     )
     try:
-        return args.func(args)
+        with _loudness(verbosity_of(args)):
+            return args.func(args)
     except (*errors, OSError) as exc:
         # OSError last: the typed errors above say more, but a path a user gave that turns
         # out to be a directory or on a full disk is still their input, not a bug.
