@@ -303,7 +303,8 @@ EXPERIMENTS: dict[str, Experiment] = by_name(
             TRAIN_SET,
             Evaluation("validation", clips="validation"),
             Evaluation("star", clips="star", record=1),
-            Evaluation("real", clips="real"),
+            Evaluation("real_train", clips="real_train"),
+            Evaluation("real_heldout", clips="real_heldout"),
         ),
         report=ReportSpec(summary="generalisation", training_curves=False),
         findings=(

@@ -18,12 +18,13 @@ from typing import Any
 from quadmimic.envs.config import require
 from quadmimic.experiments.verdict import Finding
 
-CLIP_ROLES = ("train", "validation", "star", "multi_jump", "real")
+CLIP_ROLES = ("train", "validation", "star", "multi_jump", "real", "real_train", "real_heldout")
 GRID_AXES = ("frictions", "pushes", "latencies_ms")
 """The :class:`Evaluation` fields a :class:`Budget` may replace."""
-FIXED_CLIP_SETS = {"real": "real"}
+FIXED_CLIP_SETS = {"real": "real", "real_train": "real_train", "real_heldout": "real_heldout"}
 """Roles played by the same clip set under every preset (a preset may still name its own):
-``real``, the real motion files (:mod:`quadmimic.assets.motions.real`)."""
+``real``, the real motion files (:mod:`quadmimic.assets.motions.real`), and its fixed split
+into training and held-out clips."""
 
 
 def by_name(*items: Any) -> dict[str, Any]:

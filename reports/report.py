@@ -322,10 +322,13 @@ def _sampling(section: Section, figures_dir: Path) -> str:
 def _generalisation(section: Section, figures_dir: Path) -> str:
     group = section.cells
     sentences = [_success_sentence(section)]
-    # The held-out generated clips, then the real motion files (when this machine had them).
+    # The held-out generated clips, then the real motion files (when this machine had them):
+    # the split's two halves, or the whole set as runs before the split evaluated it.
     for name, label, paper in (
         ("validation", "validation", " (paper ≈ 90 %)"),
         ("real", "real motion", ""),
+        ("real_train", "real motion, the training split", ""),
+        ("real_heldout", "real motion, held out", ""),
     ):
 
         def first(c, name=name):
@@ -337,6 +340,7 @@ def _generalisation(section: Section, figures_dir: Path) -> str:
                 f"{label}: survived {format_ci(100 * val[0], 100 * val[1], '{:.0f}')} %{paper}, "
                 f"tracked {format_ci(100 * val_t[0], 100 * val_t[1], '{:.0f}')} %"
             )
+    _real_per_clip(section, group)
     for c in group[:1]:
         for job in c.jobs("star"):
             df = c.evaluation(job)
@@ -363,6 +367,31 @@ def _generalisation(section: Section, figures_dir: Path) -> str:
             )
             section.figure(path, "survived and tracked share of the training clips per motion type")
     return "; ".join(sentences)
+
+
+def _real_per_clip(section: Section, group: list) -> None:
+    """A table of the real clips, one row each: in how many seeds it survived and was
+    tracked, for the training split and the held-out clips."""
+    rows = []
+    for name, split in (("real_train", "train"), ("real_heldout", "held out")):
+        counts: dict[str, list[int]] = {}
+        for c in group:
+            df = next((c.evaluation(j) for j in c.jobs(name)), None)
+            if df is None or "clip" not in df:
+                continue
+            for _, row in df.iterrows():
+                seen = counts.setdefault(str(row["clip"]), [0, 0, 0])
+                seen[0] += 1
+                seen[1] += bool(row["survived"])
+                seen[2] += bool(row["tracked"])
+        rows += [(clip, split, *seen) for clip, seen in counts.items()]
+    if rows:
+        section.lines += [
+            "| real clip | split | survived (seeds) | tracked (seeds) |",
+            "|---|---|---|---|",
+            *(f"| {c} | {s} | {v}/{n} | {t}/{n} |" for c, s, n, v, t in rows),
+            "",
+        ]
 
 
 def _cross_backend(section: Section, figures_dir: Path) -> str:

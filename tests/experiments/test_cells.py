@@ -74,8 +74,8 @@ def test_grid_enqueues_the_longest_cell_first_and_keeps_the_rest_in_order(tmp_pa
 def test_diverse_evaluates_on_the_real_set_under_every_preset_without_new_hashes():
     for name in PRESETS:
         (cell,) = [c for c in expand("diverse", name) if c.seed == 0]
-        real = [job for job in cell.evals if job.evaluation == "real"]
-        assert [job.clips for job in real] == ["real"]
+        real = [job for job in cell.evals if job.evaluation.startswith("real")]
+        assert [job.clips for job in real] == ["real_train", "real_heldout"]
         # The training run is the one it was: evaluations are not part of the config.
         assert cell.key == next(c.key for c in expand("action_prior", name) if c.seed == 0)
 
@@ -87,7 +87,7 @@ def test_a_cell_without_the_real_files_skips_only_that_evaluation(tmp_path, monk
     done = []
 
     def evaluate(run, clips, tag, **_):
-        if clips == "real":
+        if clips.startswith("real"):
             raise RealMotionsMissing("dataset 'real' needs the real motion files")
         done.append(tag)
 
@@ -98,8 +98,11 @@ def test_a_cell_without_the_real_files_skips_only_that_evaluation(tmp_path, monk
     monkeypatch.setattr(eval_run, "evaluate_run", evaluate)
     (cell,) = expand("diverse", "smoke")
     result = cells.run_cell(cell, tmp_path)
-    assert result["evaluated"] == done and len(done) == len(cell.evals) - 1
-    assert [s.split(":")[0] for s in result["skipped"]] == ["real-mujoco-mutrain-iter4"]
+    assert result["evaluated"] == done and len(done) == len(cell.evals) - 2
+    assert [s.split(":")[0] for s in result["skipped"]] == [
+        "real_train-mujoco-mutrain-iter4",
+        "real_heldout-mujoco-mutrain-iter4",
+    ]
 
 
 def test_presets_without_budgets_keep_their_cells_and_grid_names():

@@ -47,3 +47,21 @@ def test_without_a_real_evaluation_the_line_says_nothing_of_it(tmp_path):
     tables = {"validation": _table([True], [True])}
     text = _generalisation(Section("diverse", "smoke", [_Cell(tables)], tmp_path), tmp_path)
     assert "validation: survived 100 %" in text and "real motion" not in text
+
+
+def test_the_real_split_has_its_rates_and_a_row_per_clip(tmp_path):
+    def clips(names, survived, tracked):
+        return pd.DataFrame({"clip": names, "survived": survived, "tracked": tracked})
+
+    tables = {
+        "validation": _table([True], [True]),
+        "real_train": clips(["a", "b"], [True, True], [True, False]),
+        "real_heldout": clips(["c"], [False], [False]),
+    }
+    section = Section("diverse", "smoke", [_Cell(tables)], tmp_path)
+    text = _generalisation(section, tmp_path)
+    assert "real motion, the training split: survived 100 %, tracked 50 %" in text
+    assert "real motion, held out: survived 0 %, tracked 0 %" in text
+    table = "\n".join(section.lines)
+    assert "| a | train | 1/1 | 1/1 |" in table and "| b | train | 1/1 | 0/1 |" in table
+    assert "| c | held out | 0/1 | 0/1 |" in table
