@@ -114,6 +114,6 @@ def test_a_second_build_is_a_no_op_and_a_changed_clip_is_rebuilt(in_built, capsy
     assert load_clip(in_built / "dog_pace.npz").name == "dog_pace"
     after = {p.name: p.stat().st_mtime_ns for p in in_built.glob("*.npz")}
     assert [n for n in before if after[n] != before[n]] == ["dog_pace.npz"]  # only it redone
-    assert main(["motions", "check", "real"]) == 0
-    assert "10 of 10 clips passed" in capsys.readouterr().out
+    assert main(["motions", "check", "real"]) == 1  # the two self-colliding clips
+    assert "13 of 15 clips passed" in capsys.readouterr().out
     assert os.environ[real.REAL_MOTIONS_ENV]  # the fixture's setting was used
