@@ -24,6 +24,7 @@ import numpy as np
 
 from quadmimic.assets.robot.a1 import JOINT_NAMES
 from quadmimic.assets.storage import write_atomic
+from quadmimic.assets.stored import DamagedFileError, parse_json, read_npz, safe_name
 from quadmimic.assets.validation import require_finite_range
 
 CLIP_FORMAT = "quadmimic-clip"
@@ -59,6 +60,9 @@ lose centimetres beyond it."""
 MAX_JOINT_ANGLE = 2 * math.pi
 """rad: an angle beyond a full turn is a unit error (degrees saved as radians)."""
 _ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)
+MAX_META_BYTES = 2**20
+"""The ``meta`` entry's JSON: a few hundred bytes, an importer's ``info`` a few kB."""
+_WIDTHS = {"root_pos": 3, "root_quat": 4, "joint_pos": len(JOINT_NAMES)}
 
 
 class ClipFormatError(ValueError):
@@ -205,6 +209,23 @@ def save_clip(clip: MotionClip, path: str | os.PathLike) -> Path:
     return write_atomic(path, buffer.getvalue())
 
 
+def _member_complaint(key: str, shape: tuple[int, ...], dtype: np.dtype) -> str | None:
+    """What is wrong with a clip member's declared shape (checked before its data is read:
+    a small compressed file may declare gigabytes)."""
+    if key == "meta":
+        if len(shape) != 1 or shape[0] > MAX_META_BYTES:
+            return f"'meta' declares shape {shape}; a clip's meta is at most {MAX_META_BYTES} bytes"
+        return None
+    width = _WIDTHS.get(key)
+    if width is None:
+        return None if math.prod(shape) <= MAX_FRAMES * 16 else f"{key} declares shape {shape}"
+    if len(shape) != 2 or shape[1] != width:
+        return f"{key} has shape {shape}, expected (frames, {width})"
+    if shape[0] > MAX_FRAMES:
+        return f"{key} declares {shape[0]} frames; a clip has at most {MAX_FRAMES}"
+    return None
+
+
 def load_clip(path: str | os.PathLike) -> MotionClip:
     """Read and validate a clip file; any problem raises :class:`ClipFormatError`."""
     path = Path(path)
@@ -212,20 +233,17 @@ def load_clip(path: str | os.PathLike) -> MotionClip:
     if not path.is_file():
         raise ClipFormatError(f"{where}: no such file")
     try:
-        with np.load(path, allow_pickle=False) as data:
-            contents = {key: data[key] for key in data.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise ClipFormatError(f"{where}: not a quadmimic clip file ({exc})") from exc
+        contents = read_npz(
+            path, check=_member_complaint, error=ClipFormatError, what="quadmimic clip file"
+        )
+    except FileNotFoundError as exc:
+        raise ClipFormatError(f"{where}: no such file") from exc
     if "meta" not in contents:
         raise ClipFormatError(f"{where}: missing 'meta' entry (not a quadmimic clip file)")
-    # NpzFile hands a member without the .npy suffix back as raw bytes: a zip renamed .npz.
-    raw = sorted(key for key, value in contents.items() if not isinstance(value, np.ndarray))
-    if raw:
-        raise ClipFormatError(f"{where}: {raw} are not .npy arrays (not a quadmimic clip file)")
     try:
-        meta = json.loads(contents["meta"].tobytes().decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ClipFormatError(f"{where}: 'meta' is not valid JSON ({exc})") from exc
+        meta = parse_json(contents["meta"].tobytes(), f"{where}: 'meta'")
+    except DamagedFileError as exc:
+        raise ClipFormatError(str(exc)) from None
     if not isinstance(meta, dict) or meta.get("format") != CLIP_FORMAT:
         raise ClipFormatError(f"{where}: 'meta.format' is not {CLIP_FORMAT!r}")
     if meta.get("version") != CLIP_FORMAT_VERSION:
@@ -244,6 +262,11 @@ def load_clip(path: str | os.PathLike) -> MotionClip:
     for key in ("name", "motion_type", "fps"):
         if key not in meta:
             raise ClipFormatError(f"{where}: missing {key!r}")
+    # The name becomes file names (recorded rollouts, recordings): one plain name only.
+    try:
+        safe_name(meta["name"], "clip name", where)
+    except DamagedFileError as exc:
+        raise ClipFormatError(str(exc)) from None
     return MotionClip(
         name=meta["name"],
         motion_type=meta["motion_type"],

@@ -22,9 +22,11 @@ files of the shared data, and is named by clip sets and ``bench motions`` like t
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 import re
+import zipfile
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -34,6 +36,7 @@ import numpy as np
 
 from quadmimic.assets.motions.clip import (
     FPS_RANGE,
+    MAX_META_BYTES,
     MOTION_TYPES,
     ClipFormatError,
     MotionClip,
@@ -42,6 +45,7 @@ from quadmimic.assets.motions.clip import (
 )
 from quadmimic.assets.motions.generator import GENERATED_TYPES, GENERATOR_VERSION, generate_clip
 from quadmimic.assets.storage import file_lock, motions_dir, write_atomic
+from quadmimic.assets.stored import DamagedFileError, parse_json, read_json, safe_name
 from quadmimic.assets.validation import require_finite_range
 
 MANIFEST = "manifest.json"
@@ -232,11 +236,17 @@ def _sha256(path: Path) -> str:
 
 
 def _read_json(path: Path) -> dict | None:
+    """A build's own JSON file, None when missing or damaged (the build redoes it)."""
     try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
+        return read_json(path)
+    except (OSError, DamagedFileError):
         return None
-    return data if isinstance(data, dict) else None
+
+
+def _clip_entries(manifest: dict) -> list[dict]:
+    """A manifest's clip entries that are objects (a damaged one fails the hash check)."""
+    listed = manifest.get("clips", [])
+    return [c for c in listed if isinstance(c, dict)] if isinstance(listed, list) else []
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -255,13 +265,14 @@ def _manifest_ok(root: Path, spec: DatasetSpec, verify: bool = True) -> bool:
     ):
         return False
     files = [entry[0] for entry in spec.entries()]
-    listed = manifest.get("clips", [])
+    listed = _clip_entries(manifest)
     if [c.get("file") for c in listed] != files:
         return False
     if not verify:
         return all((root / f).is_file() for f in files)
     return all(
-        (root / c["file"]).is_file() and _sha256(root / c["file"]) == c["sha256"] for c in listed
+        (root / c["file"]).is_file() and _sha256(root / c["file"]) == c.get("sha256")
+        for c in listed
     )
 
 
@@ -292,17 +303,19 @@ def build_dataset(
         resumable = not force and pending == _identity(spec)
         # Files a finished build of this very spec listed, still with their hashes, are kept.
         manifest = _read_json(root / MANIFEST) if not force else None
+        entries = spec.entries()
+        wanted = {entry[0] for entry in entries}
         good = set()
         if manifest is not None and {k: manifest.get(k) for k in _identity(spec)} == _identity(
             spec
         ):
             good = {
                 c["file"]
-                for c in manifest.get("clips", [])
-                if (root / c["file"]).is_file() and _sha256(root / c["file"]) == c["sha256"]
+                for c in _clip_entries(manifest)
+                if c.get("file") in wanted
+                and (root / c["file"]).is_file()
+                and _sha256(root / c["file"]) == c.get("sha256")
             }
-        entries = spec.entries()
-        wanted = {entry[0] for entry in entries}
         for path in root.iterdir():  # stale clips of another spec, half-written temp files
             if (path.suffix == ".npz" and path.name not in wanted) or ".tmp" in path.name:
                 path.unlink()
@@ -378,9 +391,24 @@ def clip_files(name_or_path: str, build: bool = True) -> list[Path]:
     if path.is_file():
         return [path]
     if path.is_dir():
-        manifest = _read_json(path / MANIFEST)
-        if manifest and isinstance(manifest.get("clips"), list):
-            return [_manifest_file(path, entry) for entry in manifest["clips"]]
+        if (path / MANIFEST).exists():
+            # A manifest says which files are the set: a damaged one is refused rather than
+            # silently replaced by every *.npz beside it.
+            try:
+                manifest = read_json(
+                    path / MANIFEST,
+                    "dataset manifest",
+                    remedy="restore it, or remove it to use every *.npz of the directory",
+                )
+            except DamagedFileError as exc:
+                raise DatasetError(str(exc)) from None
+            clips = manifest.get("clips")
+            if not isinstance(clips, list) or not clips:
+                raise DatasetError(
+                    f"{path / MANIFEST}: 'clips' must be a non-empty list of {{\"file\": ...}} "
+                    "entries; restore it, or remove it to use every *.npz of the directory"
+                )
+            return [_manifest_file(path, entry) for entry in clips]
         files = sorted(path.glob("*.npz"))
         if not files:
             raise ClipFormatError(f"{path}: no .npz clip files in this directory")
@@ -399,7 +427,13 @@ def _manifest_file(root: Path, entry: object) -> Path:
     """
     file = entry.get("file") if isinstance(entry, dict) else None
     if not isinstance(file, str) or not file:
-        raise DatasetError(f"{root / MANIFEST}: clip entry {entry!r} has no 'file' name")
+        raise DatasetError(f"{root / MANIFEST}: clip entry {entry!r:.80} has no 'file' name")
+    try:
+        safe_name(file, "clip file", root / MANIFEST)
+    except DamagedFileError as exc:
+        raise DatasetError(
+            f"{exc}; a manifest may only name files inside its directory ({root})"
+        ) from None
     resolved = (root / file).resolve()
     if not resolved.is_relative_to(root.resolve()):
         raise DatasetError(
@@ -412,10 +446,14 @@ def _manifest_file(root: Path, entry: object) -> Path:
 def _motion_type(path: Path) -> str:
     """A clip's motion type from its metadata alone (no arrays read)."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(data["meta"].tobytes().decode())
+        with zipfile.ZipFile(path) as archive:
+            member = archive.getinfo("meta.npy")
+            if member.file_size > MAX_META_BYTES + 1024:  # + the .npy header
+                raise ValueError(f"'meta' is {member.file_size} bytes")
+            raw = np.lib.format.read_array(io.BytesIO(archive.read(member)), allow_pickle=False)
+        meta = parse_json(raw.tobytes(), f"{path}: 'meta'")
         return str(meta["motion_type"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, DamagedFileError) as exc:
         raise ClipFormatError(f"{path}: not a quadmimic clip file ({exc})") from exc
 
 

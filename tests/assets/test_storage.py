@@ -19,8 +19,9 @@ def test_write_atomic_replaces_the_file_and_leaves_no_temporary(tmp_path):
     assert [p.name for p in path.parent.iterdir()] == ["a.json"]
 
 
-def test_the_temporary_name_holds_the_writers_pid(tmp_path):
-    assert temporary_name(tmp_path / "x.npz").name == f".x.npz.tmp{os.getpid()}"
+def test_the_temporary_name_holds_the_writers_pid_and_cannot_be_guessed(tmp_path):
+    first, second = (temporary_name(tmp_path / "x.npz").name for _ in range(2))
+    assert first.startswith(f".x.npz.tmp{os.getpid()}-") and first != second
 
 
 def test_a_failed_write_keeps_the_old_file(tmp_path):
