@@ -23,6 +23,8 @@ from quadmimic.agents.evaluate import (
 )
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.assets.storage import write_atomic
+from quadmimic.assets.stored import child_path, safe_name
+from quadmimic.assets.validation import require_finite_range
 from quadmimic.envs.motion_library import MotionLibrary
 
 
@@ -41,6 +43,13 @@ def clips_to_record(
     first ``first`` clips."""
     ids = [_clip_index(motions, clips, item) for item in record]
     return ids + [i for i in range(min(first, len(motions))) if i not in ids]
+
+
+def check_conditions(push: float, latency_ms: float) -> None:
+    """``push`` (m/s) and ``latency_ms`` are finite and >= 0: a negative one is refused, not
+    evaluated (and stored) as the undisturbed 0; the upper bounds are the randomization's."""
+    require_finite_range("--push", push, 0.0, 5.0, "m/s: a hard shove is ~1 m/s")
+    require_finite_range("--latency-ms", latency_ms, 0.0, 200.0, "ms: 10 control steps at 50 Hz")
 
 
 def conditions_meta(push: float, latency_ms: float, precision: str = "float32") -> dict:
@@ -67,6 +76,7 @@ def evaluate_policy(
     """``policy`` on every clip of ``motions`` with ``config``'s task, under a fixed ``push``
     (m/s) and ``latency_ms`` when either is positive: a checkpoint and an exported file are
     evaluated by this one function."""
+    check_conditions(push, latency_ms)
     disturbed = push > 0 or latency_ms > 0
     evaluator = ClipEvaluator(
         motions,
@@ -90,15 +100,24 @@ def store_evaluation(
     motions: MotionLibrary,
     record_ids: list[int],
 ) -> EvalRunResult:
-    """Write ``result`` under ``out`` as ``tag`` (``meta`` heads the summary JSON)."""
+    """Write ``result`` under ``out`` as ``tag`` (``meta`` heads the summary JSON).
+
+    The tag and the recorded clips' names become file names: each must be one plain name
+    (:func:`~quadmimic.assets.stored.safe_name`), so nothing is written outside ``out``.
+    """
+    safe_name(tag, "evaluation tag")
+    folder = child_path(out.recordings, tag, "evaluation tag")
+    paths = [
+        child_path(folder, f"{motions.names[i]}.npz", "recorded clip name")
+        for i in record_ids
+    ]
     by_type = summarize_by_type(result.per_clip)
     write_atomic(out.eval_dir / f"{tag}.csv", result.per_clip.to_csv(index=False))
     write_atomic(out.eval_dir / f"{tag}_by_type.csv", by_type.to_csv())
     summary = {"tag": tag, **meta, **result.summary()}
     write_atomic(out.eval_path(tag), json.dumps(summary, indent=2) + "\n")
     rollouts = []
-    for clip_id in record_ids:
-        path = out.recordings / tag / f"{motions.names[clip_id]}.npz"
+    for clip_id, path in zip(record_ids, paths, strict=True):
         arrays = result.rollouts[clip_id].arrays()
         buffer = io.BytesIO()
         np.savez(buffer, **{k.replace("/", "__"): v for k, v in arrays.items()})

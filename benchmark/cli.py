@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import importlib
 import json
 import sys
 
 from quadmimic.assets.motions.clip import ClipFormatError
 from quadmimic.assets.storage import DataDirError, StorageURLError
+from quadmimic.assets.stored import DamagedFileError
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
 
@@ -30,6 +32,7 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     BackendUnavailableError,
     DataDirError,
     StorageURLError,
+    DamagedFileError,
     FileNotFoundError,
     ValueError,
 )
@@ -130,6 +133,24 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"bench: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        # The job queue's database (registry.db) damaged, locked or on a full disk:
+        # SQLAlchemy's errors, named here without importing it on every command.
+        message = registry_error(exc)
+        if message is None or args.debug:
+            raise
+        print(f"bench: error: {message}", file=sys.stderr)
+        return 2
+
+
+def registry_error(exc: BaseException) -> str | None:
+    """One line for a database error of the job queue's registry; None for anything else."""
+    sqlalchemy = sys.modules.get("sqlalchemy")
+    if sqlalchemy is None or not isinstance(exc, sqlalchemy.exc.SQLAlchemyError):
+        return None
+    from quadmimic.experiments.queue import registry_damage_message
+
+    return registry_damage_message(exc)
 
 
 def one_line(exc: BaseException) -> str:
@@ -137,6 +158,8 @@ def one_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
         text = f"{exc.filename}: {text}"
+    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+        text += " (the disk is full: free space and run the command again; finished work is kept)"
     return "; ".join(line.strip() for line in text.splitlines() if line.strip())
 
 

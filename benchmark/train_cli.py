@@ -39,12 +39,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         base = {}
         if args.config:
-            try:
-                base = json.loads(Path(args.config).read_text())
-            except json.JSONDecodeError as exc:
-                raise ConfigError(f"{args.config} is not valid JSON: {exc}") from exc
-        if not isinstance(base, dict):
-            raise ConfigError(f"{args.config} must hold a JSON object, got {type(base).__name__}")
+            base = _read_config(Path(args.config))
         config = train_config(base, overrides)
         _check_record_clips(config)
         path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
@@ -68,6 +63,22 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_CONFIG_BYTES = 2**20
+"""--config's size: a whole TrainConfig is about 3 kB."""
+
+
+def _read_config(path: Path) -> dict:
+    """The ``--config`` file: a regular file of at most :data:`MAX_CONFIG_BYTES`, a JSON
+    object nested at most :data:`~quadmimic.assets.stored.MAX_JSON_DEPTH` deep."""
+    from quadmimic.assets.stored import DamagedFileError, read_json
+    from quadmimic.envs.config import ConfigError
+
+    try:
+        return read_json(path, "--config", limit=MAX_CONFIG_BYTES)
+    except DamagedFileError as exc:
+        raise ConfigError(str(exc)) from None
+
+
 def _check_record_clips(config) -> None:
     """Every name of ``record_clips`` is a clip or motion type of the training set: checked
     before training, not in the final evaluation after it."""
@@ -86,11 +97,13 @@ def _check_record_clips(config) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    from quadmimic.agents.eval_store import check_conditions
     from quadmimic.agents.run_dir import resolve_run
     from quadmimic.reports.rerun_rollout import write_recordings
 
     if (args.run is None) == (args.policy is None):
         raise RunError("bench eval takes a RUN or --policy FILE.onnx (one of them)")
+    check_conditions(args.push, args.latency_ms)  # before a policy or clip set loads
     if args.policy is not None:
         if args.checkpoint is not None or args.precision is not None:
             raise RunError(

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from quadmimic.agents.config import TrainConfig, config_hash, train_config
-from quadmimic.agents.run_dir import RunDirectory, disturbance_suffix
+from quadmimic.agents.run_dir import RunDirectory, RunError, disturbance_suffix
 from quadmimic.assets.motions.real import RealMotionsMissing
 from quadmimic.envs.backends import engine_backends
 from quadmimic.envs.config import to_dict
@@ -184,6 +184,31 @@ def checkpoint_for(run: RunDirectory, fraction: float, iterations: int) -> int:
     return before[-1] if before else available[0]
 
 
+def missing_artifacts(cell: Cell, runs_root: Path) -> str | None:
+    """What a cell's run lacks of what a done cell has (its directory, a finished status,
+    its checkpoints, every evaluation's summary and table); None when nothing is missing.
+
+    The registry only says a cell was done once: a run deleted or damaged since then is
+    found here, and its cell queued again rather than reported as done.
+    """
+    run = RunDirectory(runs_root / cell.key)
+    if not run.exists():
+        return f"no run directory {run.path}"
+    try:
+        if not run.is_finished():
+            return f"{run.path} is not finished"
+    except RunError as exc:
+        return str(exc)
+    if not run.list_checkpoints():
+        return f"{run.checkpoints} holds no checkpoint"
+    for job in cell.evals:
+        tag = job.tag(checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations))
+        for path in (run.eval_path(tag), run.eval_dir / f"{tag}.csv"):
+            if not path.is_file():
+                return f"evaluation {tag} has no {path.name} in {run.eval_dir}"
+    return None
+
+
 def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict[str, Any]:
     """Train (resume / reuse) and evaluate one cell; returns what was done and the results.
 
@@ -198,6 +223,12 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
     done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
     with run.lock():  # two grids (or a grid and a sweep) may share a run
         done["trained"] = train_to_finish(cell.config, run.path, progress=progress)
+        if not run.list_checkpoints():
+            raise RunError(
+                f"{run.path} is finished but its checkpoints are gone, so its evaluations "
+                f"cannot be made: move the run aside (mv {run.path} {run.path}.old) and run "
+                "again to train it anew"
+            )
         loaded: dict = {}  # checkpoints, policies and clip sets, loaded once per cell
         for job in cell.evals:
             iteration = checkpoint_for(run, job.checkpoint_fraction, cell.config.iterations)

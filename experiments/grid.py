@@ -23,7 +23,7 @@ from optuna.trial import TrialState
 from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.assets.storage import DATA_DIR_ID, runs_dir
 from quadmimic.experiments.catalog import preset
-from quadmimic.experiments.cells import Cell, expand, run_cell
+from quadmimic.experiments.cells import Cell, expand, missing_artifacts, run_cell
 from quadmimic.experiments.queue import (
     DEFAULT_HEARTBEAT_S,
     WAIT,
@@ -108,8 +108,13 @@ def expected_cost(cell: Cell) -> float:
     return cell.config.total_steps * BACKEND_COST.get(cell.config.backend, 1.0)
 
 
-def create_grid(storage, name: str, cells: Iterable[Cell]) -> optuna.Study:
+def create_grid(
+    storage, name: str, cells: Iterable[Cell], runs_root: Path | None = None, log: Log = main_log
+) -> optuna.Study:
     """The study ``name`` with one waiting trial per cell not already waiting, running or done.
+
+    A cell done before whose run lacks an artifact now (a deleted checkpoint or evaluation,
+    :func:`~quadmimic.experiments.cells.missing_artifacts`) is queued again, and said so.
 
     Workers claim waiting trials in order, so cells are enqueued longest first: a long cell
     claimed last runs alone while the other workers sit idle. Equal costs keep the
@@ -123,9 +128,17 @@ def create_grid(storage, name: str, cells: Iterable[Cell]) -> optuna.Study:
         live = (TrialState.WAITING, TrialState.RUNNING, TrialState.COMPLETE)
         trials = study.get_trials(deepcopy=False, states=live)
         present = {t.user_attrs.get(KEY_ATTR) for t in trials}
+        pending = {t.user_attrs.get(KEY_ATTR) for t in trials if t.state != TrialState.COMPLETE}
+        root = Path(runs_root or runs_dir())
         for cell in sorted(cells, key=expected_cost, reverse=True):
-            if cell.key not in present:
-                study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
+            if cell.key in present and cell.key not in pending:
+                lacking = missing_artifacts(cell, root)
+                if lacking is None:
+                    continue
+                log(f"grid {name}: cell {cell.key} was done but {lacking}: queued again")
+            elif cell.key in present:
+                continue
+            study.enqueue_trial({}, user_attrs={KEY_ATTR: cell.key, CELL_ATTR: cell.to_json()})
     return study
 
 
@@ -141,12 +154,14 @@ def final_summary(final: dict) -> dict[str, float]:
 
 
 def grid_state(study: optuna.Study) -> dict[str, int]:
-    """Trials per state, and cells (distinct keys) done."""
+    """Trials per state, and cells (distinct keys) done: those whose latest trial completed
+    (a cell queued again because its run lost an artifact is not done until that trial is)."""
     trials = study.get_trials(deepcopy=False)
     counts = state_counts(trials)
-    counts["cells_done"] = len(
-        {t.user_attrs.get(KEY_ATTR) for t in trials if t.state == TrialState.COMPLETE}
-    )
+    latest: dict = {}
+    for t in sorted(trials, key=lambda t: t.number):
+        latest[t.user_attrs.get(KEY_ATTR)] = t.state
+    counts["cells_done"] = sum(state == TrialState.COMPLETE for state in latest.values())
     counts["cells"] = len({t.user_attrs.get(KEY_ATTR) for t in trials})
     return counts
 
@@ -237,7 +252,9 @@ def work_grid(
     return work(study, CellJobs(Path(runs_root or runs_dir()), after_cell), poll_s, log)
 
 
-def prepare(request: RunRequest) -> tuple[list[Cell], optuna.Study]:
+def prepare(
+    request: RunRequest, runs_root: Path | None = None
+) -> tuple[list[Cell], optuna.Study]:
     """The request's cells, and its grid in the storage (created or extended)."""
     seeds = request.seeds or preset(request.preset).seeds
     # The cells and the grid's name come from the same choices.
@@ -245,7 +262,7 @@ def prepare(request: RunRequest) -> tuple[list[Cell], optuna.Study]:
     cells = expand(*choices, recipe=request.recipe)
     storage = open_storage(request.storage, request.heartbeat_s)
     name = grid_name(*choices, recipe=request.recipe)
-    return cells, create_grid(storage, name, cells)
+    return cells, create_grid(storage, name, cells, runs_root)
 
 
 def run(
@@ -255,7 +272,7 @@ def run(
 ) -> dict:
     """Register the request's grid and work it off (``request.workers``, see the module)."""
     began = time.perf_counter()
-    cells, study = prepare(request)
+    cells, study = prepare(request, runs_root)
     main_log(f"grid {study.study_name}: {len(cells)} cells, {request.workers} worker(s)")
     if request.workers == 0:  # register the grid only; `bench worker` processes do the work
         done = {"cells": 0, "trained": 0, "failed": 0}

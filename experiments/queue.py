@@ -92,6 +92,31 @@ def _shown(url: str) -> str:
         return url
 
 
+def registry_damage_message(exc: BaseException, url: str | None = None) -> str:
+    """One line for a database error of the registry (a SQLAlchemy error): which database,
+    what happened, and what to do."""
+    reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0][:200]
+    url = url or _url_of(exc) or default_storage_url()
+    where = url[len("sqlite:///") :] if url.startswith("sqlite:///") else _shown(url)
+    lowered = reason.lower()
+    if "disk is full" in lowered or "disk i/o" in lowered:
+        advice = "free disk space and run the command again (finished runs are kept)"
+    elif "locked" in lowered or "readonly" in lowered or "read-only" in lowered:
+        advice = "another process holds it, or it cannot be written; try again"
+    else:
+        advice = (
+            "it is damaged or not a registry: move it aside (the next `bench run` registers "
+            "its grids again and reuses the finished runs)"
+        )
+    return f"registry {where}: {type(exc).__name__}: {reason}; {advice}"
+
+
+def _url_of(exc: BaseException) -> str | None:
+    """The database URL a SQLAlchemy error came from, when it says (rarely)."""
+    url = getattr(getattr(exc, "connection_invalidated", None), "url", None)
+    return str(url) if url else None
+
+
 def open_storage(
     url: str | None = None, heartbeat_s: int = DEFAULT_HEARTBEAT_S, grace_s: int | None = None
 ) -> RDBStorage:
@@ -112,6 +137,14 @@ def open_storage(
                     max_retry=MAX_RETRIES
                 ),
             )
+    except sqlalchemy.exc.DatabaseError as exc:
+        if not isinstance(exc, sqlalchemy.exc.OperationalError) or _damaged(exc):
+            raise StorageURLError(registry_damage_message(exc, url)) from exc
+        reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0]
+        raise StorageURLError(
+            f"--storage {_shown(url)}: cannot open the registry ({type(exc).__name__}: "
+            f"{reason}); expected e.g. sqlite:///PATH or postgresql+psycopg://USER@HOST/DB"
+        ) from exc
     except _URL_ERRORS as exc:
         reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0]
         raise StorageURLError(
@@ -120,6 +153,14 @@ def open_storage(
         ) from exc
     except OSError as exc:  # the lock file beside a SQLite database (a missing folder, …)
         raise StorageURLError(f"--storage {_shown(url)}: {exc}") from exc
+
+
+def _damaged(exc: BaseException) -> bool:
+    """An error of an opened database (damage, a full disk, a lock), not of a URL."""
+    reason = str(getattr(exc, "orig", None) or exc).lower()
+    return any(
+        word in reason for word in ("malformed", "not a database", "disk", "locked", "corrupt")
+    )
 
 
 # Any fixed 64-bit key: the PostgreSQL advisory lock every quadmimic process agrees on.
