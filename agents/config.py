@@ -208,6 +208,11 @@ class TrainConfig:
         )
         require(bool(self.clips), "clips must name a clip set")
         require(
+            self.task.reward.maximum > 0,
+            "task.reward.com_weight, orientation_weight and feet_weight are all 0: the reward "
+            "is constant and training would learn nothing; give at least one a weight > 0",
+        )
+        require(
             self.steps_per_iteration <= MAX_SAMPLES_PER_ITERATION,
             f"ppo.n_steps × num_envs ({self.steps_per_iteration}) must be <= "
             f"{MAX_SAMPLES_PER_ITERATION} (memory: the rollout buffer holds every sample)",

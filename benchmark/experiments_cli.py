@@ -13,13 +13,20 @@ USER_ERRORS = ()
 
 
 def _frictions(text: str | None) -> tuple[float, ...] | None:
-    if not text:
+    """``--frictions``: None when not given; given, one or more numbers in (0, 10] (an empty
+    list is refused, not run as the default grid)."""
+    if text is None:
         return None
+    parts = [v.strip() for v in text.split(",")]
+    if not text.strip() or any(not v for v in parts):
+        raise ConfigError(
+            f"--frictions must be one or more numbers separated by commas, got {text!r}"
+        )
     try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+        values = tuple(float(v) for v in parts)
     except ValueError as exc:
         raise ConfigError(f"--frictions must be numbers separated by commas, got {text!r}") from exc
-    if not values or any(not 0 < v <= 10 for v in values):
+    if any(not 0 < v <= 10 for v in values):
         raise ConfigError(f"--frictions must be in (0, 10], got {text!r}")
     return values
 
@@ -114,9 +121,9 @@ def _list_grids(url: str | None) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from quadmimic.experiments.grid import run
+    from quadmimic.experiments.queue import check_workers
 
-    if args.workers < 0:
-        raise ConfigError(f"--workers must be >= 0, got {args.workers}")
+    check_workers(args.workers)
     request = _request(args)
     result = run(request, after_cell=_record)
     if args.json:

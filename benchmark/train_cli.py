@@ -8,6 +8,7 @@ from pathlib import Path
 
 from quadmimic.agents.config import POLICY_PRECISIONS
 from quadmimic.agents.run_dir import RunError
+from quadmimic.assets.validation import ConfigError
 
 USER_ERRORS = (RunError,)
 
@@ -174,7 +175,11 @@ def _perf_learn(args: argparse.Namespace) -> int:
 
 def _perf_ablation(args: argparse.Namespace) -> int:
     from quadmimic.benchmark import perf_recipes
+    from quadmimic.experiments.queue import check_workers
 
+    check_workers(args.workers)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1 (runs at once), got {args.workers}")
     result = perf_recipes.ablation(
         Path(args.out), args.recipe, args.minutes, args.seeds, args.workers, args.clips
     )

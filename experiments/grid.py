@@ -29,6 +29,7 @@ from quadmimic.experiments.queue import (
     WAIT,
     Log,
     bind_data_dir,
+    check_workers,
     claim,
     main_log,
     open_storage,
@@ -77,6 +78,7 @@ class RunRequest:
     ablation's switch) win over it."""
 
     def __post_init__(self) -> None:
+        check_workers(self.workers)
         if self.recipe is None:
             object.__setattr__(self, "recipe", preset(self.preset).recipe)
 

@@ -50,6 +50,7 @@ from quadmimic.assets.storage import (
     data_home,
     file_lock,
 )
+from quadmimic.assets.validation import ConfigError
 
 DEFAULT_HEARTBEAT_S = 20
 MAX_RETRIES = 3
@@ -360,9 +361,42 @@ def work(study: optuna.Study, jobs: Jobs, poll_s: float = 1.0, log: Log = main_l
             done[key] += count
 
 
+MAX_WORKERS_ENV = "QUADMIMIC_MAX_WORKERS"
+WORKER_LIMIT = 256
+"""Local worker processes at most, whatever :data:`MAX_WORKERS_ENV` says: each is a Python
+process of a few hundred MB with its own simulator."""
+
+
+def max_workers() -> int:
+    """Local worker processes allowed: the core count, or ``$QUADMIMIC_MAX_WORKERS`` (up to
+    :data:`WORKER_LIMIT`) for a machine that should run more (workers waiting on I/O)."""
+    text = os.environ.get(MAX_WORKERS_ENV, "").strip()
+    if not text:
+        return max(1, os.cpu_count() or 1)
+    if not text.isdigit() or not 1 <= int(text) <= WORKER_LIMIT:
+        raise ConfigError(
+            f"{MAX_WORKERS_ENV} must be a whole number in [1, {WORKER_LIMIT}], got {text!r}"
+        )
+    return int(text)
+
+
+def check_workers(count: object, option: str = "--workers") -> None:
+    """``count`` local workers is a whole number in [0, :func:`max_workers`]: checked before
+    anything is registered or forked (100000 workers is a fork bomb, not a grid)."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ConfigError(f"{option} must be a whole number >= 0, got {count!r}")
+    limit = max_workers()
+    if count > limit:
+        raise ConfigError(
+            f"{option} {count} is more than this machine's {limit} (its cores; set "
+            f"{MAX_WORKERS_ENV}, at most {WORKER_LIMIT}, to allow more)"
+        )
+
+
 def spawn_workers(command: list[str], count: int, quiet: bool = False) -> list[int]:
     """Run ``count`` local worker processes ``bench COMMAND…`` (the command a user runs on
     another machine) to their end; their exit codes. ``quiet`` drops their stdout."""
+    check_workers(count)
     argv = [sys.executable, "-m", "quadmimic.benchmark.cli", *command]
     stdout = subprocess.DEVNULL if quiet else None
     procs = [subprocess.Popen(argv, stdout=stdout) for _ in range(count)]

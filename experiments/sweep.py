@@ -50,6 +50,7 @@ from quadmimic.experiments.queue import (
     WAIT,
     Log,
     bind_data_dir,
+    check_workers,
     default_storage_url,
     main_log,
     open_storage,
@@ -108,6 +109,7 @@ class SweepRequest:
         ):
             if value is not None and value < least:
                 raise ConfigError(f"{option} must be >= {least}, got {value}")
+        check_workers(self.workers)
 
     def setup(self) -> SweepSetup:
         return make_setup(

@@ -187,9 +187,14 @@ def make_pruner(spec: str, budget: SweepBudget, interval: int) -> optuna.pruners
         return optuna.pruners.NopPruner()
     if name == "threshold":
         try:
-            return optuna.pruners.ThresholdPruner(lower=float(arg))
+            lower = float(arg)
         except ValueError:
-            pass
+            lower = None
+        if lower is not None and not math.isfinite(lower):
+            # NaN compares false with every value: the pruner would never prune, silently.
+            raise ConfigError(f"pruner {spec!r}: LOWER must be a finite number, got {arg!r}")
+        if lower is not None:
+            return optuna.pruners.ThresholdPruner(lower=lower)
     raise ConfigError(f"unknown pruner {spec!r} (known: {', '.join(PRUNERS)})")
 
 
