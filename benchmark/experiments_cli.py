@@ -179,6 +179,14 @@ def _report(args: argparse.Namespace) -> int:
         from quadmimic.reports.html import build_html
 
         print(f"html: {build_html(path)}")
+    from quadmimic.reports.report import LAST_SKIPPED
+
+    if LAST_SKIPPED:
+        print(
+            f"bench report: left out {len(LAST_SKIPPED)} damaged stored result(s), listed at "
+            f"the end of {path}; first: {next(iter(sorted(LAST_SKIPPED.items())))[1]}",
+            file=sys.stderr,
+        )
     _warn_missing_runs()
     return 0
 
@@ -213,7 +221,13 @@ def _warn_missing_runs() -> None:
     url = default_storage_url()
     if not Path(url[len("sqlite:///") :]).exists():
         return
-    missing = sum(len(g["missing_runs"]) for g in grid_overview(open_storage(url)))
+    try:
+        missing = sum(len(g["missing_runs"]) for g in grid_overview(open_storage(url)))
+    except Exception as exc:  # the report is written: a damaged registry only loses this note
+        from quadmimic.benchmark.cli import one_line, registry_error
+
+        print(f"bench report: {registry_error(exc) or one_line(exc)}", file=sys.stderr)
+        return
     if missing:
         print(
             f"bench report: {missing} cell(s) the registry marks done have no run directory "

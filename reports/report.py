@@ -24,6 +24,7 @@ from quadmimic.experiments.stats import mean_ci
 from quadmimic.reports import figures
 from quadmimic.reports.results import (
     CellResult,
+    Skipped,
     experiments_with_results,
     load_cells,
     presets_with_results,
@@ -422,7 +423,12 @@ def build_report(
 ) -> Path:
     """Write ``report.md`` and ``figures/*.png`` to ``out_dir`` from the runs of ``recipe``
     (None: the preset's own recipe if a preset is named, else ``paper``) trained on
-    ``backend``; returns the markdown path."""
+    ``backend``; returns the markdown path.
+
+    Damaged stored results never stop it: a damaged file is left out, an experiment whose
+    results cannot be summarised says so in its section, and the report ends with a list of
+    what it left out and why (also in :data:`LAST_SKIPPED`, for the command line to count).
+    """
     recipe = recipe or (PRESETS[preset_name].recipe if preset_name in PRESETS else "paper")
     if experiments in ([], ["all"]):
         names = experiments_with_results(recipe=recipe, backend=backend)
@@ -430,20 +436,28 @@ def build_report(
         names = [n for e in experiments for n in experiment_names(e)]
     if not names:
         raise RunError(
-            "no stored results to report; run e.g. `bench run friction_sweep --preset smoke` first"
+            "no stored results to report (no experiment has every variant trained and "
+            "evaluated; `bench report EXPERIMENT` reports a partial one and lists what it left "
+            "out); run e.g. `bench run friction_sweep --preset smoke` first"
         )
     out = Path(out_dir) if out_dir else Path(data_home()) / "reports"
     figures_dir = out / "figures"
     body: list[str] = []
     presets_used = []
     reported = []  # (experiment, its cells) for the verdict table
+    skipped = Skipped()
+    LAST_SKIPPED.clear()
     for name in names:
         presets = (
             [preset_name]
             if preset_name
             else presets_with_results(name, recipe=recipe, backend=backend)
         )
-        cells = load_cells(name, presets[0], recipe=recipe, backend=backend) if presets else []
+        cells = (
+            load_cells(name, presets[0], recipe=recipe, backend=backend, skipped=skipped)
+            if presets
+            else []
+        )
         reported.append((name, cells))
         if not cells:
             again = "" if recipe == "paper" else f" --recipe {recipe}"
@@ -452,17 +466,16 @@ def build_report(
             continue
         presets_used.append(presets[0])
         section = Section(name, presets[0], cells, out, recipe, backend)
-        spec = section.experiment.report
-        if spec.training_curves:
-            _training_figure(section, figures_dir)
-        here = SUMMARIES[spec.summary](section, figures_dir)
-        missing = {v.name for v in section.experiment.variants} - {
-            c.variant for c in cells if c.finished
-        }
-        if missing:
-            here += f" (variants without a finished run: {', '.join(sorted(missing))})"
-        types = _type_table(section) if spec.type_table else []
-        body += section.header(here) + types + section.lines
+        try:
+            body += _section_body(section, figures_dir)
+        except DAMAGE as exc:
+            # A stored result that parsed but does not hold what a summary needs (a value
+            # of the wrong kind, an empty table): the other experiments are still reported.
+            why = f"{type(exc).__name__}: {str(exc).splitlines()[0][:160] if str(exc) else ''}"
+            skipped.add(
+                f"section {name}", f"not summarised, its stored results are damaged ({why})"
+            )
+            body += [f"## {name}", "", f"not reported: its stored results are damaged ({why})", ""]
     head = [
         "# quadmimic report",
         "",
@@ -477,9 +490,44 @@ def build_report(
     if experiments in ([], ["all"]):  # every finding gets its row, decided or not
         found = dict(reported)
         reported = [(n, found.get(n, [])) for n, e in EXPERIMENTS.items() if e.findings]
-    head += verdict_table(reported)
+    try:
+        head += verdict_table(reported)
+    except DAMAGE as exc:
+        skipped.add("verdict table", f"not written, stored results are damaged ({exc!r:.160})")
     if presets_used:
         head += _table_one(max(presets_used, key=list(PRESETS).index))
+    if skipped:
+        body += [
+            "## Left out",
+            "",
+            "Stored results that could not be read:",
+            "",
+            *skipped.lines(),
+            "",
+        ]
+    LAST_SKIPPED.update(skipped)
     path = out / "report.md"
     write_atomic(path, "\n".join(head + body) + "\n")
     return path
+
+
+# Errors a summary meets in stored data that parsed but is wrong inside (a column of text
+# where numbers belong, a missing key of a summary): caught per section, never elsewhere.
+DAMAGE = (KeyError, ValueError, TypeError, IndexError, AttributeError, ZeroDivisionError)
+LAST_SKIPPED: dict[str, str] = {}
+"""What the last :func:`build_report` of this process left out (file -> why)."""
+
+
+def _section_body(section: Section, figures_dir: Path) -> list[str]:
+    """One experiment's markdown: its header with the summary, the type table, the figures."""
+    spec = section.experiment.report
+    if spec.training_curves:
+        _training_figure(section, figures_dir)
+    here = SUMMARIES[spec.summary](section, figures_dir)
+    missing = {v.name for v in section.experiment.variants} - {
+        c.variant for c in section.cells if c.finished
+    }
+    if missing:
+        here += f" (variants without a finished run: {', '.join(sorted(missing))})"
+    types = _type_table(section) if spec.type_table else []
+    return section.header(here) + types + section.lines
