@@ -34,6 +34,7 @@ class EvalRunResult:
     per_clip: pd.DataFrame
     by_type: pd.DataFrame
     rollouts: list[Path]  # the stored rollout of every recorded clip (.npz)
+    diverged: int = 0  # clips whose simulation diverged (failed, errors NaN)
 
 
 def clips_to_record(
@@ -122,7 +123,7 @@ def store_evaluation(
         buffer = io.BytesIO()
         np.savez(buffer, **{k.replace("/", "__"): v for k, v in arrays.items()})
         rollouts.append(write_atomic(path, buffer.getvalue()))
-    return EvalRunResult(tag, result.per_clip, by_type, rollouts)
+    return EvalRunResult(tag, result.per_clip, by_type, rollouts, len(result.diverged))
 
 
 def _clip_index(motions: MotionLibrary, clips: str, item: str) -> int:

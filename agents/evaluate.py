@@ -9,6 +9,7 @@ feet error, mean reward, and ``tracked`` (survived and all mean errors under the
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -70,6 +71,9 @@ class Rollout:
 class EvaluationResult:
     per_clip: pd.DataFrame
     rollouts: dict[int, Rollout]
+    diverged: list[int] = field(default_factory=list)
+    """Clip ids whose simulation diverged (NaN, Inf or runaway states): failed, their errors
+    NaN (a diverged world's errors mean nothing), counted in the summary."""
 
     @property
     def survived(self) -> np.ndarray:
@@ -86,6 +90,8 @@ class EvaluationResult:
             "eval/survived": int(df["survived"].sum()),
             "eval/tracked": int(df["tracked"].sum()),
             "eval/com_error": float(df["com_error_mean"].mean()),
+            # Only when some did: a summary of a run that never diverged stays as it was.
+            **({"eval/diverged": len(self.diverged)} if self.diverged else {}),
         }
 
 
@@ -176,13 +182,15 @@ class ClipEvaluator:
         if self.task.randomization.enabled:
             # Every evaluation draws the same pushes, however many ran before it.
             self.env.rng = np.random.default_rng(0)
-        rows, rollouts = [], {}
+        rows, rollouts, diverged = [], {}, []
         for start in range(0, len(ids), self.num_envs):
             wave = ids[start : start + self.num_envs]
-            wave_rows, wave_rollouts = self._run_wave(policy, wave, set(record))
+            wave_rows, wave_rollouts, wave_diverged = self._run_wave(policy, wave, set(record))
             rows += wave_rows
             rollouts.update(wave_rollouts)
-        return EvaluationResult(pd.DataFrame(rows, columns=PER_CLIP_COLUMNS), rollouts)
+            diverged += wave_diverged
+        per_clip = pd.DataFrame(rows, columns=PER_CLIP_COLUMNS)
+        return EvaluationResult(per_clip, rollouts, diverged)
 
     def _run_wave(self, policy: Policy, wave: np.ndarray, record: set[int]):
         n, env, motions = len(wave), self.env, self.motions
@@ -196,6 +204,7 @@ class ClipEvaluator:
         steps = np.zeros(self.num_envs)
         sums = {k: np.zeros(self.num_envs) for k in ("com", "orientation", "feet", "reward")}
         com_max = np.zeros(self.num_envs)
+        diverged = np.zeros(self.num_envs, bool)
         rollouts = {int(c): Rollout(int(c)) for i, c in enumerate(wave) if int(c) in record}
         slot_of = {int(c): i for i, c in enumerate(wave) if int(c) in rollouts}
         while alive.any():
@@ -209,6 +218,7 @@ class ClipEvaluator:
             steps += alive
             if rollouts:
                 self._record(rollouts, slot_of, alive, result)
+            diverged |= alive & info["diverged"]
             failed = result.terminated | info["diverged"]
             ended = alive & (failed | result.truncated)
             terminated |= ended & failed
@@ -218,6 +228,9 @@ class ClipEvaluator:
         for i, clip in enumerate(wave):
             count = max(steps[i], 1.0)
             means = {k: sums[k][i] / count for k in sums}
+            if diverged[i]:
+                means = dict.fromkeys(means, math.nan)
+                com_max[i] = math.nan
             survived = not terminated[i]
             cfg = self.config
             tracked = (
@@ -244,7 +257,7 @@ class ClipEvaluator:
             )
             if int(clip) in rollouts:
                 rollouts[int(clip)].terminated = bool(terminated[i])
-        return rows, rollouts
+        return rows, rollouts, [int(c) for i, c in enumerate(wave) if diverged[i]]
 
     def _record(self, rollouts, slot_of, alive, result) -> None:
         state = self.env.backend.get_state()

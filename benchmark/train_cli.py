@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from quadmimic.agents.config import POLICY_PRECISIONS
@@ -60,7 +61,11 @@ def _train(args: argparse.Namespace) -> int:
     write_recordings(result.run)  # of the clips config.record_clips names, if any
     final = result.run.eval_path(FINAL_TAG)
     if final.exists():
-        print(final.read_text().strip())
+        text = final.read_text().strip()
+        print(text)
+        summary = json.loads(text)
+        if _diverged_note(summary.get("eval/diverged", 0), summary.get("eval/clips", 0), final):
+            return 1
     return 0
 
 
@@ -141,6 +146,7 @@ def _eval(args: argparse.Namespace) -> int:
             precision=args.precision or "float32",
         )
     recordings = write_recordings(where, result.rollouts)
+    diverged = _diverged_note(result.diverged, len(result.per_clip), where.eval_path(result.tag))
     if args.json:
         print(result.by_type.reset_index().to_json(orient="records"))
     else:
@@ -148,7 +154,21 @@ def _eval(args: argparse.Namespace) -> int:
         print(result.by_type.to_string(float_format=lambda v: f"{v:.3f}"))
         for path in recordings:
             print(f"recording: {path}")
-    return 0
+    return 1 if diverged else 0
+
+
+def _diverged_note(diverged: int, clips: int, summary: Path) -> bool:
+    """Say on stderr when an evaluation's simulation diverged (a failed result, not a normal
+    one); returns whether it did."""
+    if diverged:
+        print(
+            f"bench: {diverged} of {clips} clip(s) diverged in simulation (NaN, Inf or runaway "
+            f"states; MuJoCo may have warned): they count as failed and their errors are "
+            f"stored as NaN in {summary.with_suffix('.csv')}; check the physics settings "
+            "(e.g. task.sim.friction, timestep)",
+            file=sys.stderr,
+        )
+    return bool(diverged)
 
 
 def _perf_learn(args: argparse.Namespace) -> int:

@@ -107,6 +107,7 @@ class MujocoBackend:
     # -- stepping ----------------------------------------------------------------------------
     def step(self, targets: np.ndarray) -> StepContacts:
         self._control[:] = targets[:, None, :]
+        began = self._state[:, 0].copy()  # the worlds' clocks: MuJoCo's own reset zeroes one
         # skip_checks: shapes are fixed at construction, and the checks cost more than the
         # physics at small N.
         self._pool.rollout(
@@ -125,6 +126,13 @@ class MujocoBackend:
         feet = sensors[:, :, self._feet]
         bad = np.any((floor_all - feet.sum(axis=2) > 0.5) | (sensors[:, :, self._self] > 0.5), 1)
         diverged = diverged_rows(final[:, _QPOS], final[:, _QVEL], self.params.max_joint_speed)
+        # MuJoCo resets a world whose accelerations turn NaN, Inf or huge (its "Nan, Inf or
+        # huge value" warning) and steps on from the model's initial pose: the state looks
+        # finite, but its clock restarted. Such a world diverged as surely as a NaN one.
+        elapsed = final[:, 0] - began
+        diverged |= np.abs(elapsed - self.params.substeps * self.model.opt.timestep) > (
+            0.5 * self.model.opt.timestep
+        )
         self._state[:] = final
         if diverged.any():
             # Leave a finite state behind; the env resets these rows before the next step.
