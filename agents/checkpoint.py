@@ -55,7 +55,7 @@ from quadmimic.agents.ppo import (
 )
 from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.agents.vec_env import ImitationVecEnv
-from quadmimic.assets.storage import write_atomic
+from quadmimic.assets.storage import naming, write_atomic
 
 # The members of SB3's model.zip: those read, and those never read (SB3 writes them too).
 MODEL_READ = ("data", "policy.pth", "policy.optimizer.pth")
@@ -118,7 +118,8 @@ def save_checkpoint(
     metrics: str | None = None,
 ) -> Path:
     tmp = run.begin_checkpoint(iteration)
-    model.save(tmp / "model.zip")
+    with naming(tmp / "model.zip"):  # SB3's zip write on a full disk names no file
+        model.save(tmp / "model.zip")
     if normalizer is not None:
         rms = normalizer.obs_rms
         buffer = io.BytesIO()

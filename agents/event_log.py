@@ -15,7 +15,9 @@ loses no row the checkpoint keeps.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -89,7 +91,27 @@ class EventLog:
     def flush(self) -> None:
         self.writer.flush()
 
+    def _abandon(self) -> None:
+        """Stop tensorboardX's writer threads and mark them closed after a failed close, so
+        its exit hook does not fail (and print a traceback) the same way again."""
+        writers = getattr(self.writer, "all_writers", None) or {}
+        for file_writer in list(writers.values()):
+            events = getattr(file_writer, "event_writer", None)
+            worker = getattr(events, "_worker", None)
+            if worker is not None:
+                with contextlib.suppress(Exception):
+                    worker.stop()
+            if events is not None:
+                events._closed = True
+
     def close(self) -> None:
-        self.writer.close()
+        """Close the event file; a failing close (a full disk) only warns: it runs in the
+        trainer's cleanup, where raising would hide the error that stopped training, and the
+        metrics table and checkpoints hold everything the event file does."""
+        try:
+            self.writer.close()
+        except OSError as exc:
+            print(f"warning: {self.path}: TensorBoard events not closed: {exc}", file=sys.stderr)
+            self._abandon()
         if self.wandb_run is not None:
             self.wandb_run.finish()

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from quadmimic.agents.config import TrainConfig, load_config_text, save_config
-from quadmimic.assets.storage import file_lock, runs_dir, write_atomic
+from quadmimic.assets.storage import file_lock, naming, runs_dir, write_atomic
 from quadmimic.envs.config import ConfigError
 
 FINISHED = "finished"
@@ -83,7 +83,7 @@ class MetricsTable:
             raise KeyError(f"metric(s) not in the table's columns: {sorted(unknown)}")
         buffer = io.StringIO()
         csv.writer(buffer, lineterminator="\n").writerow([_cell(row.get(c)) for c in self.columns])
-        with open(self.path, "a") as f:
+        with naming(self.path), open(self.path, "a") as f:
             f.write(buffer.getvalue())
             f.flush()
             os.fsync(f.fileno())

@@ -163,6 +163,18 @@ def temporary_name(path: Path) -> Path:
     return path.with_name(f".{path.name}.tmp{os.getpid()}-{secrets.token_hex(8)}")
 
 
+@contextlib.contextmanager
+def naming(path: str | os.PathLike) -> Iterator[None]:
+    """Re-raise an ``OSError`` that names no file (a write on a full disk, a flush) as one
+    naming ``path``: the command line's one-line error then says where."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None:
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+
+
 def refuse_link(path: Path) -> None:
     """Raise ``OSError(ELOOP)`` naming ``path`` when it is a symbolic link: a file the suite
     writes is never a link (one planted there would aim the write elsewhere)."""
@@ -201,14 +213,15 @@ def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
     refuse_link(path)
     tmp = _create_temporary(path)
     try:
-        yield tmp
-        fd = os.open(tmp, os.O_RDONLY | _NOFOLLOW)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        refuse_link(path)  # planted while the data was written
-        os.replace(tmp, path)
+        with naming(path):
+            yield tmp
+            fd = os.open(tmp, os.O_RDONLY | _NOFOLLOW)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            refuse_link(path)  # planted while the data was written
+            os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()

@@ -23,6 +23,7 @@ grid's cells, :mod:`~quadmimic.experiments.grid`; a sweep's trials,
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import socket
@@ -176,7 +177,7 @@ def registry_lock(url: str) -> Iterator[None]:
         if path in ("", ":memory:"):  # an in-memory database is this process's own
             yield
             return
-        with file_lock(Path(path + ".lock")):
+        with _sqlite_lock(Path(path)):
             yield
         return
     if url.startswith("postgresql"):
@@ -196,6 +197,27 @@ def registry_lock(url: str) -> Iterator[None]:
     digest = hashlib.sha256(url.encode()).hexdigest()[:16]
     with file_lock(data_home() / ".locks" / f"registry-{digest}.lock"):
         yield
+
+
+@contextlib.contextmanager
+def _sqlite_lock(database: Path) -> Iterator[None]:
+    """The lock file beside a SQLite registry; none when neither it nor the database can be
+    written here (a read-only data directory: this process can only read, so it needs no
+    lock, and ``bench list`` still works)."""
+    lock = Path(f"{database}.lock")
+    held = file_lock(lock)
+    try:
+        held.__enter__()
+    except OSError as exc:
+        read_only = exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM)
+        if not (read_only and database.is_file() and not os.access(database, os.W_OK)):
+            raise
+        held = None
+    try:
+        yield
+    finally:
+        if held is not None:
+            held.__exit__(None, None, None)
 
 
 def bind_data_dir(study: optuna.Study) -> str:

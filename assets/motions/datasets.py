@@ -295,6 +295,10 @@ def build_dataset(
     """
     spec = get_spec(name)
     root = dataset_dir(name)
+    if not force and _manifest_ok(root, spec):
+        # Built: nothing to write, so no lock either (a read-only data directory serves it).
+        # The manifest is replaced atomically, and lists only files a build finished.
+        return root
     # One builder per dataset directory at a time (others wait, then find it built).
     with file_lock(root / ".lock"):
         if not force and _manifest_ok(root, spec):
