@@ -176,6 +176,9 @@ def read_npz(
                     shape, dtype = _npy_header(f)
                     if dtype.hasobject or dtype.fields is not None:
                         raise error(f"{path}: {key} has dtype {dtype}, not plain numbers")
+                    complaint = check(key, shape, dtype) if check is not None else None
+                    if complaint:
+                        raise error(f"{path}: {complaint}")
                     size = math.prod(shape) * dtype.itemsize
                     total += size
                     if total > limit or size > member.file_size:
@@ -183,9 +186,6 @@ def read_npz(
                             f"{path}: {key} declares shape {shape} of {dtype} "
                             f"({size} bytes): over the {limit} limit or beyond its data"
                         )
-                    complaint = check(key, shape, dtype) if check is not None else None
-                    if complaint:
-                        raise error(f"{path}: {complaint}")
                     f.seek(0)  # the header again: read_array reads the whole member
                     out[key] = np.lib.format.read_array(f, allow_pickle=False)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError, OSError) as exc:

@@ -223,7 +223,7 @@ def run_cell(cell: Cell, runs_root: Path, progress: bool | None = False) -> dict
     done: dict[str, Any] = {"key": cell.key, "trained": False, "evaluated": []}
     with run.lock():  # two grids (or a grid and a sweep) may share a run
         done["trained"] = train_to_finish(cell.config, run.path, progress=progress)
-        if not run.list_checkpoints():
+        if run.is_finished() and not run.list_checkpoints():
             raise RunError(
                 f"{run.path} is finished but its checkpoints are gone, so its evaluations "
                 f"cannot be made: move the run aside (mv {run.path} {run.path}.old) and run "
