@@ -205,8 +205,8 @@ def _sqlite_lock(database: Path) -> Iterator[None]:
     written here (a read-only data directory: this process can only read, so it needs no
     lock, and ``bench list`` still works)."""
     lock = Path(f"{database}.lock")
-    held = file_lock(lock)
     try:
+        held = file_lock(lock)
         held.__enter__()
     except OSError as exc:
         read_only = exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM)

@@ -63,6 +63,7 @@ from quadmimic.experiments.stats import mean_ci
 from quadmimic.experiments.sweep_space import (
     STUDY_PREFIX,
     SweepSetup,
+    check_pruner,
     make_setup,
     objective_value,
     setup_from_attrs,
@@ -110,6 +111,8 @@ class SweepRequest:
             if value is not None and value < least:
                 raise ConfigError(f"{option} must be >= {least}, got {value}")
         check_workers(self.workers)
+        if self.pruner is not None:
+            check_pruner(self.pruner)
 
     def setup(self) -> SweepSetup:
         return make_setup(

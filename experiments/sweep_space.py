@@ -170,13 +170,32 @@ def sweep_definition(name: str) -> SweepDefinition:
 PRUNERS = ("median", "halving", "threshold:LOWER", "none")
 
 
+def check_pruner(spec: str) -> str:
+    """``spec`` if it names a pruner of :data:`PRUNERS` with a finite threshold; checked
+    before a study is created (NaN compares false with every value: the pruner would never
+    prune, silently)."""
+    name, _, arg = str(spec).partition(":")
+    if name == "threshold":
+        try:
+            lower = float(arg)
+        except ValueError:
+            lower = None
+        if lower is not None and not math.isfinite(lower):
+            raise ConfigError(f"pruner {spec!r}: LOWER must be a finite number, got {arg!r}")
+        if lower is not None:
+            return spec
+    elif name in ("median", "halving", "none") and not arg:
+        return spec
+    raise ConfigError(f"unknown pruner {spec!r} (known: {', '.join(PRUNERS)})")
+
+
 def make_pruner(spec: str, budget: SweepBudget, interval: int) -> optuna.pruners.BasePruner:
     """``median`` | ``halving`` | ``threshold:LOWER`` (prune below LOWER) | ``none``.
 
     ``interval`` is the evaluation interval: successive halving's first rung is the first
     evaluation, so no trial is judged before it has been evaluated once.
     """
-    name, _, arg = spec.partition(":")
+    name, _, arg = check_pruner(spec).partition(":")
     if name == "median" and not arg:
         return optuna.pruners.MedianPruner(
             n_startup_trials=budget.startup_trials, n_warmup_steps=budget.warmup_iterations
@@ -186,15 +205,7 @@ def make_pruner(spec: str, budget: SweepBudget, interval: int) -> optuna.pruners
     if name == "none" and not arg:
         return optuna.pruners.NopPruner()
     if name == "threshold":
-        try:
-            lower = float(arg)
-        except ValueError:
-            lower = None
-        if lower is not None and not math.isfinite(lower):
-            # NaN compares false with every value: the pruner would never prune, silently.
-            raise ConfigError(f"pruner {spec!r}: LOWER must be a finite number, got {arg!r}")
-        if lower is not None:
-            return optuna.pruners.ThresholdPruner(lower=lower)
+        return optuna.pruners.ThresholdPruner(lower=float(arg))
     raise ConfigError(f"unknown pruner {spec!r} (known: {', '.join(PRUNERS)})")
 
 
