@@ -75,8 +75,14 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _perf_env(args: argparse.Namespace) -> int:
+    from quadmimic.assets.validation import require_finite_range
     from quadmimic.benchmark import perf_env
 
+    # Bounded before the work: 1e9 seconds is a hang, not a benchmark.
+    require_finite_range("--seconds", args.seconds, 0.0, 3600.0, "s per measurement", lo_open=True)
+    require_finite_range("--repeats", args.repeats, 1, 100, "interleaved rounds")
+    for n in args.num_envs:
+        require_finite_range("--num-envs", n, 1, 16384, "envs: the task's own bound")
     result = perf_env.run(
         backend=args.backend,
         num_envs=tuple(args.num_envs),

@@ -47,8 +47,8 @@ def _check_grid_options(args: argparse.Namespace) -> None:
             f"--seeds is a count of seeds per variant, must be >= 1, got {args.seeds}"
         )
     _check_backend(args.backend)
-    if args.heartbeat_s < 1:
-        raise ConfigError(f"--heartbeat must be >= 1 second, got {args.heartbeat_s}")
+    if not 1 <= args.heartbeat_s <= 3600:
+        raise ConfigError(f"--heartbeat must be in [1, 3600] seconds, got {args.heartbeat_s}")
 
 
 def _request(args: argparse.Namespace):

@@ -21,6 +21,10 @@ from quadmimic.envs.config import to_dict
 from quadmimic.experiments.catalog import EXPERIMENTS, experiment_names, preset
 from quadmimic.experiments.spec import Evaluation, Experiment, Preset
 
+SEEDS_LIMIT = 10
+"""Seeds per variant at most: the report reads seeds 0..9 of a cell, so an 11th would be
+trained and never reported."""
+
 
 @dataclass(frozen=True)
 class EvalJob:

@@ -22,8 +22,9 @@ from optuna.trial import TrialState
 
 from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.assets.storage import DATA_DIR_ID, runs_dir
+from quadmimic.assets.validation import ConfigError
 from quadmimic.experiments.catalog import preset
-from quadmimic.experiments.cells import Cell, expand, missing_artifacts, run_cell
+from quadmimic.experiments.cells import SEEDS_LIMIT, Cell, expand, missing_artifacts, run_cell
 from quadmimic.experiments.queue import (
     DEFAULT_HEARTBEAT_S,
     WAIT,
@@ -79,6 +80,11 @@ class RunRequest:
 
     def __post_init__(self) -> None:
         check_workers(self.workers)
+        if self.seeds is not None and not 1 <= self.seeds <= SEEDS_LIMIT:
+            raise ConfigError(
+                f"--seeds must be in [1, {SEEDS_LIMIT}] (the report reads {SEEDS_LIMIT} seeds "
+                f"per variant), got {self.seeds}"
+            )
         if self.recipe is None:
             object.__setattr__(self, "recipe", preset(self.preset).recipe)
 

@@ -16,9 +16,9 @@ from quadmimic.agents.run_dir import RunDirectory, RunError
 from quadmimic.assets.storage import runs_dir
 from quadmimic.assets.stored import DamagedFileError, read_json, read_npz
 from quadmimic.experiments.catalog import EXPERIMENTS, PRESETS
-from quadmimic.experiments.cells import Cell, EvalJob, checkpoint_for, expand
+from quadmimic.experiments.cells import SEEDS_LIMIT, Cell, EvalJob, checkpoint_for, expand
 
-MAX_SEEDS = 10  # seeds probed for stored runs of a cell
+MAX_SEEDS = SEEDS_LIMIT  # seeds probed for stored runs of a cell
 MAX_TABLE_BYTES = 256 * 2**20  # one stored CSV (the paper set's per-clip table is ~100 kB)
 METRIC_COLUMNS = ("iteration", "train/episode_reward_mean", "eval/clips")  # the report's
 MAX_ROLLOUT_BYTES = 2**30
