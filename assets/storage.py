@@ -181,7 +181,7 @@ def refuse_link(path: Path) -> None:
     if path.is_symlink():
         raise OSError(
             errno.ELOOP,
-            f"{path} is a symbolic link; the suite never writes through one (remove it)",
+            "is a symbolic link; the suite never writes through one (remove it)",
             str(path),
         )
 
@@ -254,7 +254,7 @@ def file_lock(path: str | os.PathLike) -> Iterator[None]:
     except OSError as exc:
         if exc.errno == errno.ELOOP:
             raise OSError(
-                errno.ELOOP, f"lock file {path} is a symbolic link (remove it)", str(path)
+                errno.ELOOP, "lock file is a symbolic link (remove it)", str(path)
             ) from exc
         raise
     try:

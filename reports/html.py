@@ -113,7 +113,10 @@ class _Page:
             path = Path(data_home()) / href[len(HOME_PREFIX) :]
         else:
             return None
-        return path if href.endswith(".rrd") and path.is_file() else None
+        # A recording planted as a link would put whatever it points at into the served
+        # folder (hard-linked or copied there): not a replay.
+        recording = href.endswith(".rrd") and path.is_file() and not path.is_symlink()
+        return path if recording else None
 
     def inline(self, children: list[Token]) -> list[Token]:
         out: list[Token] = []
