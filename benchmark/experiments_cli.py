@@ -10,6 +10,7 @@ from pathlib import Path
 from quadmimic.envs.config import ConfigError
 
 USER_ERRORS = ()
+MAX_FRICTIONS = 32
 
 
 def _frictions(text: str | None) -> tuple[float, ...] | None:
@@ -26,6 +27,11 @@ def _frictions(text: str | None) -> tuple[float, ...] | None:
         values = tuple(float(v) for v in parts)
     except ValueError as exc:
         raise ConfigError(f"--frictions must be numbers separated by commas, got {text!r}") from exc
+    if len(values) > MAX_FRICTIONS:
+        raise ConfigError(
+            f"--frictions takes at most {MAX_FRICTIONS} values (an evaluation each per cell), "
+            f"got {len(values)}"
+        )
     if any(not 0 < v <= 10 for v in values):
         raise ConfigError(f"--frictions must be in (0, 10], got {text!r}")
     return values
