@@ -151,12 +151,23 @@ def main(argv: list[str] | None = None) -> int:
 
 def registry_error(exc: BaseException) -> str | None:
     """One line for a database error of the job queue's registry; None for anything else."""
+    optuna = sys.modules.get("optuna")
+    if optuna is not None and isinstance(exc, optuna.exceptions.StorageInternalError):
+        # optuna's wrapper of the database's own error (a damaged page met mid-query).
+        exc = exc.__cause__ or exc.__context__ or exc
     sqlalchemy = sys.modules.get("sqlalchemy")
-    if sqlalchemy is None or not isinstance(exc, sqlalchemy.exc.SQLAlchemyError):
+    if sqlalchemy is None or not isinstance(
+        exc, (sqlalchemy.exc.SQLAlchemyError, *_optuna_storage_errors())
+    ):
         return None
     from quadmimic.experiments.queue import registry_damage_message
 
     return registry_damage_message(exc)
+
+
+def _optuna_storage_errors() -> tuple[type[BaseException], ...]:
+    optuna = sys.modules.get("optuna")
+    return (optuna.exceptions.StorageInternalError,) if optuna is not None else ()
 
 
 def one_line(exc: BaseException) -> str:

@@ -127,3 +127,19 @@ def test_a_registry_of_a_read_only_data_directory_is_read_without_its_lock(tmp_p
     with pytest.raises(OSError, match="Read-only"), queue.registry_lock(f"sqlite:///{database}"):
         pass
     assert json.dumps(str(database))
+
+
+def test_a_registry_damaged_inside_is_one_line_naming_it(home, capsys):
+    # A registry that opens but whose pages are damaged fails mid-query, inside optuna.
+    import optuna
+
+    from quadmimic.experiments.queue import open_storage
+
+    registry = home / "registry.db"
+    optuna.create_study(study_name="quadmimic/x", storage=open_storage(f"sqlite:///{registry}"))
+    assert registry.stat().st_size > 8192
+    with open(registry, "r+b") as f:
+        f.seek(4096)
+        f.write(b"\0" * 4096)
+    line = _error(capsys, ["list"])
+    assert str(registry) in line and "move it aside" in line
