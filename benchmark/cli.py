@@ -179,7 +179,27 @@ def one_line(exc: BaseException) -> str:
         text = f"{exc.filename}: {text}"
     if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
         text += " (the disk is full: free space and run the command again; finished work is kept)"
-    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+    text = "; ".join(line.strip() for line in text.splitlines() if line.strip())
+    return text + _read_only_hint(text)
+
+
+_REFUSED_WRITES = ("Permission denied", "Read-only file system", "Operation not permitted")
+
+
+def _read_only_hint(text: str) -> str:
+    """A write refused inside the data directory: commands that only read work there, the
+    others need a writable one (said once, naming the variable)."""
+    import os
+
+    from quadmimic.assets.storage import HOME_ENV
+
+    home = os.environ.get(HOME_ENV)
+    if home and home in text and any(word in text for word in _REFUSED_WRITES):
+        return (
+            f" (the data directory {HOME_ENV}={home} cannot be written: set {HOME_ENV} to a "
+            "writable directory)"
+        )
+    return ""
 
 
 if __name__ == "__main__":

@@ -73,9 +73,17 @@ def test_a_data_directory_below_a_file(a_file):
     assert_one_line_error(_bench("train", *TINY, home=a_file / "sub"), a_file / "sub")
 
 
-@pytest.mark.parametrize("home", ["/sys/quadmimic", "/sys/kernel", "/proc/quadmimic"])
-def test_a_data_directory_that_cannot_be_written(home):
+@pytest.mark.parametrize("home", ["/sys/quadmimic", "/proc/quadmimic"])
+def test_a_data_directory_that_cannot_be_created(home):
     assert_one_line_error(_bench("info", home=home), home, "QUADMIMIC_HOME")
+
+
+def test_a_data_directory_that_cannot_be_written_serves_reads_only():
+    # /sys/kernel exists and can be read: commands that only read work, a write is refused.
+    assert _bench("info", home="/sys/kernel").returncode == 0
+    assert_one_line_error(
+        _bench("train", *TINY, home="/sys/kernel"), "/sys/kernel", "QUADMIMIC_HOME"
+    )
 
 
 def test_debug_shows_the_traceback(a_file):
