@@ -37,6 +37,7 @@ from typing import Any
 
 from quadmimic.agents.config import TrainConfig, load_config_text, save_config
 from quadmimic.assets.storage import file_lock, naming, runs_dir, write_atomic
+from quadmimic.assets.stored import MAX_JSON_BYTES, DamagedFileError, parse_json, read_bounded
 from quadmimic.envs.config import ConfigError
 
 FINISHED = "finished"
@@ -197,7 +198,11 @@ class RunDirectory:
         if not self.config_path.exists():
             raise RunError(f"{self.path} is not a run directory (no config.json)")
         try:
-            return load_config_text(self.config_path.read_text())
+            text = read_bounded(self.config_path, MAX_JSON_BYTES, "config.json").decode()
+            parse_json(text, self.config_path)  # depth and syntax, before the config parser
+            return load_config_text(text)
+        except (DamagedFileError, RecursionError) as exc:
+            raise RunError(f"{exc}; restore it or start a new run") from None
         except (ConfigError, UnicodeDecodeError) as exc:
             raise RunError(f"{self.config_path}: {exc}") from exc
 

@@ -18,3 +18,16 @@ def test_a_status_or_final_eval_that_is_not_an_object(tmp_path, text):
         run.is_finished()
     with pytest.raises(RunError, match=r"final\.json"):
         run.final_eval()
+
+
+@pytest.mark.parametrize(
+    "text", ['{"a":' * 5000 + "1" + "}" * 5000, "{", "[1]"], ids=["deep", "torn", "list"]
+)
+def test_a_damaged_config_json_is_a_run_error_naming_it(tmp_path, text):
+    from quadmimic.agents.run_dir import RunDirectory, RunError
+
+    run = RunDirectory(tmp_path / "run")
+    run.path.mkdir()
+    run.config_path.write_text(text)
+    with pytest.raises(RunError, match=r"config\.json"):
+        run.load_config()
