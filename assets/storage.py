@@ -211,6 +211,8 @@ def atomic_target(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     refuse_link(path)
+    if path.is_dir():  # said of the target, not of the temporary the rename would name
+        raise IsADirectoryError(errno.EISDIR, "Is a directory", str(path))
     tmp = _create_temporary(path)
     try:
         with naming(path):

@@ -174,7 +174,8 @@ def one_line(exc: BaseException) -> str:
     """The error's message on one line (a multi-line message keeps its first line)."""
     text = str(exc).strip() or type(exc).__name__
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
-        text = f"{exc.filename}: {exc.strerror}"  # not "[Errno 28] ...: 'path'"
+        names = f"{exc.filename} -> {exc.filename2}" if exc.filename2 else f"{exc.filename}"
+        text = f"{names}: {exc.strerror}"  # not "[Errno 28] ...: 'path'"
     elif isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
         text = f"{exc.filename}: {text}"
     if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
