@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import errno
 import importlib
 import json
 import os
@@ -26,6 +27,7 @@ import warnings
 from quadmimic.assets.motions.clip import ClipFormatError
 from quadmimic.assets.quiet_import import VERBOSITY_ENV
 from quadmimic.assets.storage import DataDirError, StorageURLError
+from quadmimic.assets.stored import DamagedFileError
 from quadmimic.envs.backends import BackendUnavailableError
 from quadmimic.envs.config import ConfigError, parse_overrides
 
@@ -35,6 +37,7 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     BackendUnavailableError,
     DataDirError,
     StorageURLError,
+    DamagedFileError,
     FileNotFoundError,
     ValueError,
 )
@@ -77,8 +80,14 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _perf_env(args: argparse.Namespace) -> int:
+    from quadmimic.assets.validation import require_finite_range
     from quadmimic.benchmark import perf_env
 
+    # Bounded before the work: 1e9 seconds is a hang, not a benchmark.
+    require_finite_range("--seconds", args.seconds, 0.0, 3600.0, "s per measurement", lo_open=True)
+    require_finite_range("--repeats", args.repeats, 1, 100, "interleaved rounds")
+    for n in args.num_envs:
+        require_finite_range("--num-envs", n, 1, 16384, "envs: the task's own bound")
     result = perf_env.run(
         backend=args.backend,
         num_envs=tuple(args.num_envs),
@@ -189,14 +198,68 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"bench: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        # The job queue's database (registry.db) damaged, locked or on a full disk:
+        # SQLAlchemy's errors, named here without importing it on every command.
+        message = registry_error(exc)
+        if message is None or args.debug:
+            raise
+        print(f"bench: error: {message}", file=sys.stderr)
+        return 2
+
+
+def registry_error(exc: BaseException) -> str | None:
+    """One line for a database error of the job queue's registry; None for anything else."""
+    optuna = sys.modules.get("optuna")
+    if optuna is not None and isinstance(exc, optuna.exceptions.StorageInternalError):
+        # optuna's wrapper of the database's own error (a damaged page met mid-query).
+        exc = exc.__cause__ or exc.__context__ or exc
+    sqlalchemy = sys.modules.get("sqlalchemy")
+    if sqlalchemy is None or not isinstance(
+        exc, (sqlalchemy.exc.SQLAlchemyError, *_optuna_storage_errors())
+    ):
+        return None
+    from quadmimic.experiments.queue import registry_damage_message
+
+    return registry_damage_message(exc)
+
+
+def _optuna_storage_errors() -> tuple[type[BaseException], ...]:
+    optuna = sys.modules.get("optuna")
+    return (optuna.exceptions.StorageInternalError,) if optuna is not None else ()
 
 
 def one_line(exc: BaseException) -> str:
     """The error's message on one line (a multi-line message keeps its first line)."""
     text = str(exc).strip() or type(exc).__name__
-    if isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        names = f"{exc.filename} -> {exc.filename2}" if exc.filename2 else f"{exc.filename}"
+        text = f"{names}: {exc.strerror}"  # not "[Errno 28] ...: 'path'"
+    elif isinstance(exc, OSError) and exc.filename is not None and str(exc.filename) not in text:
         text = f"{exc.filename}: {text}"
-    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+        text += " (the disk is full: free space and run the command again; finished work is kept)"
+    text = "; ".join(line.strip() for line in text.splitlines() if line.strip())
+    return text + _read_only_hint(text)
+
+
+_REFUSED_WRITES = ("Permission denied", "Read-only file system", "Operation not permitted")
+
+
+def _read_only_hint(text: str) -> str:
+    """A write refused inside the data directory: commands that only read work there, the
+    others need a writable one (said once, naming the variable)."""
+    import os
+
+    from quadmimic.assets.storage import HOME_ENV
+
+    home = os.environ.get(HOME_ENV)
+    if home and home in text and any(word in text for word in _REFUSED_WRITES):
+        return (
+            f" (the data directory {HOME_ENV}={home} cannot be written: set {HOME_ENV} to a "
+            "writable directory)"
+        )
+    return ""
 
 
 if __name__ == "__main__":

@@ -10,16 +10,29 @@ from pathlib import Path
 from quadmimic.envs.config import ConfigError
 
 USER_ERRORS = ()
+MAX_FRICTIONS = 32
 
 
 def _frictions(text: str | None) -> tuple[float, ...] | None:
-    if not text:
+    """``--frictions``: None when not given; given, one or more numbers in (0, 10] (an empty
+    list is refused, not run as the default grid)."""
+    if text is None:
         return None
+    parts = [v.strip() for v in text.split(",")]
+    if not text.strip() or any(not v for v in parts):
+        raise ConfigError(
+            f"--frictions must be one or more numbers separated by commas, got {text!r}"
+        )
     try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+        values = tuple(float(v) for v in parts)
     except ValueError as exc:
         raise ConfigError(f"--frictions must be numbers separated by commas, got {text!r}") from exc
-    if not values or any(not 0 < v <= 10 for v in values):
+    if len(values) > MAX_FRICTIONS:
+        raise ConfigError(
+            f"--frictions takes at most {MAX_FRICTIONS} values (an evaluation each per cell), "
+            f"got {len(values)}"
+        )
+    if any(not 0 < v <= 10 for v in values):
         raise ConfigError(f"--frictions must be in (0, 10], got {text!r}")
     return values
 
@@ -40,8 +53,8 @@ def _check_grid_options(args: argparse.Namespace) -> None:
             f"--seeds is a count of seeds per variant, must be >= 1, got {args.seeds}"
         )
     _check_backend(args.backend)
-    if args.heartbeat_s < 1:
-        raise ConfigError(f"--heartbeat must be >= 1 second, got {args.heartbeat_s}")
+    if not 1 <= args.heartbeat_s <= 3600:
+        raise ConfigError(f"--heartbeat must be in [1, 3600] seconds, got {args.heartbeat_s}")
 
 
 def _request(args: argparse.Namespace):
@@ -114,9 +127,9 @@ def _list_grids(url: str | None) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     from quadmimic.experiments.grid import run
+    from quadmimic.experiments.queue import check_workers
 
-    if args.workers < 0:
-        raise ConfigError(f"--workers must be >= 0, got {args.workers}")
+    check_workers(args.workers)
     request = _request(args)
     result = run(request, after_cell=_record)
     if args.json:
@@ -172,6 +185,14 @@ def _report(args: argparse.Namespace) -> int:
         from quadmimic.reports.html import build_html
 
         print(f"html: {build_html(path)}")
+    from quadmimic.reports.report import LAST_SKIPPED
+
+    if LAST_SKIPPED:
+        print(
+            f"bench report: left out {len(LAST_SKIPPED)} damaged stored result(s), listed at "
+            f"the end of {path}; first: {next(iter(sorted(LAST_SKIPPED.items())))[1]}",
+            file=sys.stderr,
+        )
     _warn_missing_runs()
     return 0
 
@@ -206,7 +227,13 @@ def _warn_missing_runs() -> None:
     url = default_storage_url()
     if not Path(url[len("sqlite:///") :]).exists():
         return
-    missing = sum(len(g["missing_runs"]) for g in grid_overview(open_storage(url)))
+    try:
+        missing = sum(len(g["missing_runs"]) for g in grid_overview(open_storage(url)))
+    except Exception as exc:  # the report is written: a damaged registry only loses this note
+        from quadmimic.benchmark.cli import one_line, registry_error
+
+        print(f"bench report: {registry_error(exc) or one_line(exc)}", file=sys.stderr)
+        return
     if missing:
         print(
             f"bench report: {missing} cell(s) the registry marks done have no run directory "

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from quadmimic.agents.config import POLICY_PRECISIONS
 from quadmimic.agents.run_dir import RunError
+from quadmimic.assets.validation import ConfigError
 
 USER_ERRORS = (RunError,)
 
@@ -39,12 +41,7 @@ def _train(args: argparse.Namespace) -> int:
     else:
         base = {}
         if args.config:
-            try:
-                base = json.loads(Path(args.config).read_text())
-            except json.JSONDecodeError as exc:
-                raise ConfigError(f"{args.config} is not valid JSON: {exc}") from exc
-        if not isinstance(base, dict):
-            raise ConfigError(f"{args.config} must hold a JSON object, got {type(base).__name__}")
+            base = _read_config(Path(args.config))
         config = train_config(base, overrides)
         _check_record_clips(config)
         path = Path(args.run_dir) if args.run_dir else runs_dir() / f"train-{config_hash(config)}"
@@ -64,8 +61,28 @@ def _train(args: argparse.Namespace) -> int:
     write_recordings(result.run)  # of the clips config.record_clips names, if any
     final = result.run.eval_path(FINAL_TAG)
     if final.exists():
-        print(final.read_text().strip())
+        text = final.read_text().strip()
+        print(text)
+        summary = json.loads(text)
+        if _diverged_note(summary.get("eval/diverged", 0), summary.get("eval/clips", 0), final):
+            return 1
     return 0
+
+
+MAX_CONFIG_BYTES = 2**20
+"""--config's size: a whole TrainConfig is about 3 kB."""
+
+
+def _read_config(path: Path) -> dict:
+    """The ``--config`` file: a regular file of at most :data:`MAX_CONFIG_BYTES`, a JSON
+    object nested at most :data:`~quadmimic.assets.stored.MAX_JSON_DEPTH` deep."""
+    from quadmimic.assets.stored import DamagedFileError, read_json
+    from quadmimic.envs.config import ConfigError
+
+    try:
+        return read_json(path, "--config", limit=MAX_CONFIG_BYTES)
+    except DamagedFileError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _check_record_clips(config) -> None:
@@ -86,11 +103,13 @@ def _check_record_clips(config) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    from quadmimic.agents.eval_store import check_conditions
     from quadmimic.agents.run_dir import resolve_run
     from quadmimic.reports.rerun_rollout import write_recordings
 
     if (args.run is None) == (args.policy is None):
         raise RunError("bench eval takes a RUN or --policy FILE.onnx (one of them)")
+    check_conditions(args.push, args.latency_ms)  # before a policy or clip set loads
     if args.policy is not None:
         if args.checkpoint is not None or args.precision is not None:
             raise RunError(
@@ -127,6 +146,7 @@ def _eval(args: argparse.Namespace) -> int:
             precision=args.precision or "float32",
         )
     recordings = write_recordings(where, result.rollouts)
+    diverged = _diverged_note(result.diverged, len(result.per_clip), where.eval_path(result.tag))
     if args.json:
         print(result.by_type.reset_index().to_json(orient="records"))
     else:
@@ -134,7 +154,21 @@ def _eval(args: argparse.Namespace) -> int:
         print(result.by_type.to_string(float_format=lambda v: f"{v:.3f}"))
         for path in recordings:
             print(f"recording: {path}")
-    return 0
+    return 1 if diverged else 0
+
+
+def _diverged_note(diverged: int, clips: int, summary: Path) -> bool:
+    """Say on stderr when an evaluation's simulation diverged (a failed result, not a normal
+    one); returns whether it did."""
+    if diverged:
+        print(
+            f"bench: {diverged} of {clips} clip(s) diverged in simulation (NaN, Inf or runaway "
+            f"states; MuJoCo may have warned): they count as failed and their errors are "
+            f"stored as NaN in {summary.with_suffix('.csv')}; check the physics settings "
+            "(e.g. task.sim.friction, timestep)",
+            file=sys.stderr,
+        )
+    return bool(diverged)
 
 
 def _perf_learn(args: argparse.Namespace) -> int:
@@ -163,7 +197,11 @@ def _perf_learn(args: argparse.Namespace) -> int:
 
 def _perf_ablation(args: argparse.Namespace) -> int:
     from quadmimic.benchmark import perf_recipes
+    from quadmimic.experiments.queue import check_workers
 
+    check_workers(args.workers)
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1 (runs at once), got {args.workers}")
     result = perf_recipes.ablation(
         Path(args.out), args.recipe, args.minutes, args.seeds, args.workers, args.clips
     )

@@ -23,6 +23,7 @@ grid's cells, :mod:`~quadmimic.experiments.grid`; a sweep's trials,
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import socket
@@ -50,6 +51,7 @@ from quadmimic.assets.storage import (
     data_home,
     file_lock,
 )
+from quadmimic.assets.validation import ConfigError
 
 DEFAULT_HEARTBEAT_S = 20
 MAX_RETRIES = 3
@@ -92,6 +94,31 @@ def _shown(url: str) -> str:
         return url
 
 
+def registry_damage_message(exc: BaseException, url: str | None = None) -> str:
+    """One line for a database error of the registry (a SQLAlchemy error): which database,
+    what happened, and what to do."""
+    reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0][:200]
+    url = url or _url_of(exc) or default_storage_url()
+    where = url[len("sqlite:///") :] if url.startswith("sqlite:///") else _shown(url)
+    lowered = reason.lower()
+    if "disk is full" in lowered or "disk i/o" in lowered:
+        advice = "free disk space and run the command again (finished runs are kept)"
+    elif "locked" in lowered or "readonly" in lowered or "read-only" in lowered:
+        advice = "another process holds it, or it cannot be written; try again"
+    else:
+        advice = (
+            "it is damaged or not a registry: move it aside (the next `bench run` registers "
+            "its grids again and reuses the finished runs)"
+        )
+    return f"registry {where}: {type(exc).__name__}: {reason}; {advice}"
+
+
+def _url_of(exc: BaseException) -> str | None:
+    """The database URL a SQLAlchemy error came from, when it says (rarely)."""
+    url = getattr(getattr(exc, "connection_invalidated", None), "url", None)
+    return str(url) if url else None
+
+
 def open_storage(
     url: str | None = None, heartbeat_s: int = DEFAULT_HEARTBEAT_S, grace_s: int | None = None
 ) -> RDBStorage:
@@ -112,6 +139,14 @@ def open_storage(
                     max_retry=MAX_RETRIES
                 ),
             )
+    except sqlalchemy.exc.DatabaseError as exc:
+        if not isinstance(exc, sqlalchemy.exc.OperationalError) or _damaged(exc):
+            raise StorageURLError(registry_damage_message(exc, url)) from exc
+        reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0]
+        raise StorageURLError(
+            f"--storage {_shown(url)}: cannot open the registry ({type(exc).__name__}: "
+            f"{reason}); expected e.g. sqlite:///PATH or postgresql+psycopg://USER@HOST/DB"
+        ) from exc
     except _URL_ERRORS as exc:
         reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()[0]
         raise StorageURLError(
@@ -120,6 +155,14 @@ def open_storage(
         ) from exc
     except OSError as exc:  # the lock file beside a SQLite database (a missing folder, …)
         raise StorageURLError(f"--storage {_shown(url)}: {exc}") from exc
+
+
+def _damaged(exc: BaseException) -> bool:
+    """An error of an opened database (damage, a full disk, a lock), not of a URL."""
+    reason = str(getattr(exc, "orig", None) or exc).lower()
+    return any(
+        word in reason for word in ("malformed", "not a database", "disk", "locked", "corrupt")
+    )
 
 
 # Any fixed 64-bit key: the PostgreSQL advisory lock every quadmimic process agrees on.
@@ -134,7 +177,7 @@ def registry_lock(url: str) -> Iterator[None]:
         if path in ("", ":memory:"):  # an in-memory database is this process's own
             yield
             return
-        with file_lock(Path(path + ".lock")):
+        with _sqlite_lock(Path(path)):
             yield
         return
     if url.startswith("postgresql"):
@@ -154,6 +197,27 @@ def registry_lock(url: str) -> Iterator[None]:
     digest = hashlib.sha256(url.encode()).hexdigest()[:16]
     with file_lock(data_home() / ".locks" / f"registry-{digest}.lock"):
         yield
+
+
+@contextlib.contextmanager
+def _sqlite_lock(database: Path) -> Iterator[None]:
+    """The lock file beside a SQLite registry; none when neither it nor the database can be
+    written here (a read-only data directory: this process can only read, so it needs no
+    lock, and ``bench list`` still works)."""
+    lock = Path(f"{database}.lock")
+    try:
+        held = file_lock(lock)
+        held.__enter__()
+    except OSError as exc:
+        read_only = exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM)
+        if not (read_only and database.is_file() and not os.access(database, os.W_OK)):
+            raise
+        held = None
+    try:
+        yield
+    finally:
+        if held is not None:
+            held.__exit__(None, None, None)
 
 
 def bind_data_dir(study: optuna.Study) -> str:
@@ -319,9 +383,42 @@ def work(study: optuna.Study, jobs: Jobs, poll_s: float = 1.0, log: Log = main_l
             done[key] += count
 
 
+MAX_WORKERS_ENV = "QUADMIMIC_MAX_WORKERS"
+WORKER_LIMIT = 256
+"""Local worker processes at most, whatever :data:`MAX_WORKERS_ENV` says: each is a Python
+process of a few hundred MB with its own simulator."""
+
+
+def max_workers() -> int:
+    """Local worker processes allowed: the core count, or ``$QUADMIMIC_MAX_WORKERS`` (up to
+    :data:`WORKER_LIMIT`) for a machine that should run more (workers waiting on I/O)."""
+    text = os.environ.get(MAX_WORKERS_ENV, "").strip()
+    if not text:
+        return max(1, os.cpu_count() or 1)
+    if not text.isdigit() or not 1 <= int(text) <= WORKER_LIMIT:
+        raise ConfigError(
+            f"{MAX_WORKERS_ENV} must be a whole number in [1, {WORKER_LIMIT}], got {text!r}"
+        )
+    return int(text)
+
+
+def check_workers(count: object, option: str = "--workers") -> None:
+    """``count`` local workers is a whole number in [0, :func:`max_workers`]: checked before
+    anything is registered or forked (100000 workers is a fork bomb, not a grid)."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ConfigError(f"{option} must be a whole number >= 0, got {count!r}")
+    limit = max_workers()
+    if count > limit:
+        raise ConfigError(
+            f"{option} {count} is more than this machine's {limit} (its cores; set "
+            f"{MAX_WORKERS_ENV}, at most {WORKER_LIMIT}, to allow more)"
+        )
+
+
 def spawn_workers(command: list[str], count: int, quiet: bool = False) -> list[int]:
     """Run ``count`` local worker processes ``bench COMMAND…`` (the command a user runs on
     another machine) to their end; their exit codes. ``quiet`` drops their stdout."""
+    check_workers(count)
     argv = [sys.executable, "-m", "quadmimic.benchmark.cli", *command]
     stdout = subprocess.DEVNULL if quiet else None
     procs = [subprocess.Popen(argv, stdout=stdout) for _ in range(count)]

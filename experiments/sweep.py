@@ -50,6 +50,7 @@ from quadmimic.experiments.queue import (
     WAIT,
     Log,
     bind_data_dir,
+    check_workers,
     default_storage_url,
     main_log,
     open_storage,
@@ -62,6 +63,7 @@ from quadmimic.experiments.stats import mean_ci
 from quadmimic.experiments.sweep_space import (
     STUDY_PREFIX,
     SweepSetup,
+    check_pruner,
     make_setup,
     objective_value,
     setup_from_attrs,
@@ -108,6 +110,9 @@ class SweepRequest:
         ):
             if value is not None and value < least:
                 raise ConfigError(f"{option} must be >= {least}, got {value}")
+        check_workers(self.workers)
+        if self.pruner is not None:
+            check_pruner(self.pruner)
 
     def setup(self) -> SweepSetup:
         return make_setup(
