@@ -1,12 +1,15 @@
 from __future__ import annotations
 
 import os
+import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from quadmimic.assets.motions.builtin import stand_clip, trot_clip
+from quadmimic.assets.storage import file_lock
 from quadmimic.envs.backends import available_backends, engine_backends
 from quadmimic.envs.motion_library import MotionLibrary
 
@@ -22,6 +25,35 @@ WITH_WARP = BACKENDS + (["warp"] if available_backends()["warp"] else [])
 def _isolated_home(tmp_path_factory, monkeypatch):
     """Tests never touch the user's ~/.quadmimic."""
     monkeypatch.setenv("QUADMIMIC_HOME", str(tmp_path_factory.mktemp("quadmimic_home")))
+
+
+@pytest.fixture(scope="session")
+def build_once(tmp_path_factory) -> Callable[[str, Callable[[Path], object]], Path]:
+    """``build_once(name, build)``: a folder that ``build(folder)`` fills once per test session.
+
+    Expensive setup (a trained run, a smoke grid) is shared by every module that needs it and,
+    under pytest-xdist, by every worker: the first to ask builds under a file lock, the others
+    wait on it and reuse the folder. Users must treat the folder as read-only (copy it to
+    change it). Without xdist it lives in the session's base temp dir; with xdist in the one
+    above the workers' (the controller's, unique to this session). The build sees a data
+    directory of its own, whichever test happened to ask first.
+    """
+    base = tmp_path_factory.getbasetemp()
+    root = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "built_once"
+
+    def get(name: str, build: Callable[[Path], object]) -> Path:
+        folder, done = root / name, root / f"{name}.done"
+        with file_lock(root / f"{name}.lock"):
+            if not done.exists():
+                shutil.rmtree(folder, ignore_errors=True)  # a build that failed part-way
+                folder.mkdir(parents=True)
+                with pytest.MonkeyPatch.context() as patch:
+                    patch.setenv("QUADMIMIC_HOME", str(root / f"{name}.home"))
+                    build(folder)
+                done.touch()
+        return folder
+
+    return get
 
 
 @pytest.fixture(scope="session")

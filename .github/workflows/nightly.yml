@@ -24,8 +24,10 @@ jobs:
       - name: install
         run: pip install "torch==2.13.0" -e ".[dev,browser,gpu]"
       # The runner's preinstalled Chrome drives the browser test (never `playwright install`).
+      # On every core, modules kept whole (their fixtures built once), in a random order
+      # (pytest-randomly prints the seed: rerun that order with `--randomly-seed=N`).
       - name: tests, slow ones included
-        run: QUADMIMIC_CHROMIUM="$(command -v google-chrome || command -v chromium)" pytest
+        run: QUADMIMIC_CHROMIUM="$(command -v google-chrome || command -v chromium)" pytest -n auto --dist loadscope
       # 2 workers: 19 min 17 s on a 2-core machine vs 28 min 53 s with 1, same results to the byte
       - name: every experiment at the nightly preset
         run: bench run all --preset nightly --workers 2

@@ -88,11 +88,9 @@ def _sb3_load_policy(checkpoint, precision="float32"):
 
 
 @pytest.fixture(scope="module")
-def base(tmp_path_factory):
+def base(tiny_run, tmp_path_factory):
     """A finished tiny run (checkpoints at 2 and 4), trained uninterrupted."""
-    run = tmp_path_factory.mktemp("base") / "run"
-    train(tiny_config(), run, progress=False)
-    return run
+    return copy_run(tiny_run, tmp_path_factory.mktemp("base") / "run")
 
 
 @pytest.fixture(scope="module")

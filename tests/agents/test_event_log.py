@@ -55,10 +55,8 @@ def _assert_same(scalars, expected) -> None:
 
 
 @pytest.fixture(scope="module")
-def base(tmp_path_factory):
-    run = tmp_path_factory.mktemp("events") / "run"
-    train(tiny_config(), run, progress=False)
-    return run
+def base(tiny_run, tmp_path_factory):
+    return copy_run(tiny_run, tmp_path_factory.mktemp("events") / "run")
 
 
 def test_event_files_hold_the_namespaced_metrics_of_the_table(base):

@@ -19,20 +19,18 @@ from quadmimic.agents.onnx_export import ONNX_ACTIVATIONS, PolicyWeights, build_
 from quadmimic.agents.onnx_policy import OnnxPolicy, evaluate_exported
 from quadmimic.agents.policy_spec import load_spec
 from quadmimic.agents.run_dir import RunDirectory, RunError
-from quadmimic.agents.trainer import train
 from quadmimic.envs.batched_env import BatchedImitationEnv
 from quadmimic.envs.motion_library import MotionLibrary
-from tests.agents.checkpoint_helpers import tiny_config
+from tests.agents.checkpoint_helpers import copy_run
 from tests.conftest import BACKENDS
 
 pytest.importorskip("onnxruntime")
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory) -> tuple[RunDirectory, Path]:
+def exported(tiny_run, tmp_path_factory) -> tuple[RunDirectory, Path]:
     root = tmp_path_factory.mktemp("export")
-    run = RunDirectory(root / "run")
-    train(tiny_config(), run.path, progress=False, final_evaluation=False)
+    run = RunDirectory(copy_run(tiny_run, root / "run"))
     result = export_run(run, root / "exported")
     return run, result.policy
 

@@ -182,12 +182,8 @@ def test_clips_and_a_clips_override_that_disagree(home):
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("trained")
-    run = root / "run"
-    out = _bench("train", *TINY, "--run-dir", str(run), home=root / "home")
-    assert out.returncode == 0, out.stderr[-3000:]
-    return run
+def trained(cli_trained) -> Path:
+    return cli_trained  # only copied (``_damaged``)
 
 
 def _damaged(trained: Path, tmp_path: Path, name: str, text: bytes | None = None) -> Path:

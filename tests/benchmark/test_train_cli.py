@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import pandas as pd
 import pytest
@@ -28,10 +29,9 @@ TINY = [
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    run = tmp_path_factory.mktemp("cli") / "run"
-    assert main(["train", *TINY, "--run-dir", str(run)]) == 0
-    return run
+def trained(cli_trained, tmp_path_factory):
+    # A copy: these tests evaluate and record into it.
+    return shutil.copytree(cli_trained, tmp_path_factory.mktemp("cli") / "run")
 
 
 def test_train_writes_config_metrics_checkpoints_and_final_eval(trained):
