@@ -216,6 +216,19 @@ GENERALIZE_FRICTIONS = (0.3, 0.8, 1.5)
 GENERALIZE_TRAIN_CLIPS = "paper:random_mixed,star,triangle,turn_left,turn_right"
 
 
+def _train_for(config: TrainConfig, run_dir: Path, minutes: float):
+    """Train ``config`` into ``run_dir`` until ``minutes`` of wall time have passed (no final
+    evaluation: the caller evaluates on the sets it reports)."""
+    began = time.perf_counter()
+    return train(
+        config,
+        run_dir,
+        progress=None,
+        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
+        final_evaluation=False,
+    )
+
+
 def _generalize(
     out: Path,
     minutes: float,
@@ -229,14 +242,11 @@ def _generalize(
     The held-out set is the 47 ``validation`` random-mixed clips of 30 s and the 40 s star
     trace at three frictions (the paper's Sec. V-B / V-C checks).
     """
-    config = _budget_config(clips, recipe, overrides, seed)
     began = time.perf_counter()
-    result = train(
-        config,
+    result = _train_for(
+        _budget_config(clips, recipe, overrides, seed),
         out / f"generalize-{recipe}-s{seed}",
-        progress=None,
-        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
-        final_evaluation=False,
+        minutes,
     )
     train_wall = time.perf_counter() - began
     training = evaluate_run(result.run, tag="final").per_clip
@@ -317,14 +327,9 @@ def _real(
     """Train on ``clips`` (real training split + generated) for ``minutes``, then evaluate
     per clip on the real training clips, the held-out real clips, the validation clips and
     the star at :data:`GENERALIZE_FRICTIONS`."""
-    config = _budget_config(clips, recipe, overrides, seed)
     began = time.perf_counter()
-    result = train(
-        config,
-        out / f"real-{recipe}-s{seed}",
-        progress=None,
-        on_iteration=lambda i, row: time.perf_counter() - began > minutes * 60,
-        final_evaluation=False,
+    result = _train_for(
+        _budget_config(clips, recipe, overrides, seed), out / f"real-{recipe}-s{seed}", minutes
     )
     train_wall = time.perf_counter() - began
     loaded: dict = {}
