@@ -96,14 +96,20 @@ def test_a_lock_file_is_neither_truncated_nor_followed(tmp_path):
     assert victim.read_text() == "precious"
 
 
+# Fixed random-looking keys: parameters drawn at collection would differ between xdist
+# workers, which then refuse to run the suite.
+_KEY = bytes(range(7, 7 + 32 * 5, 5))
+
+
 @pytest.mark.parametrize(
     "key, mode, message",
     [
         (b"\0" * 32, 0o600, "one byte repeated"),
-        (os.urandom(32), 0o666, "others may read"),
-        (os.urandom(32), 0o644, "others may read"),
-        (os.urandom(31), 0o600, "not a 32-byte key"),
+        (_KEY, 0o666, "others may read"),
+        (_KEY, 0o644, "others may read"),
+        (_KEY[:31], 0o600, "not a 32-byte key"),
     ],
+    ids=["repeated", "mode-666", "mode-644", "short"],
 )
 def test_an_untrustworthy_secret_key_is_refused(tmp_path, monkeypatch, key, mode, message):
     from quadmimic.assets.storage import DataDirError, secret_key
