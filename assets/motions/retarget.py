@@ -304,7 +304,9 @@ def retarget_keypoints(
         if pair_deficit.max() > 1e-4:
             floors = floors + cover(pair_deficit, fps) + 1e-3
         if geom_deficit.max() > 1e-4:
-            short = np.where(geom_deficit > 1e-4, geom_deficit + 1e-3, 0.0)
+            # A sit is meant to bring its knees and calves down: its own floors hold it.
+            sitting = motion_type in SIT_MOTION_TYPES
+            short = np.where((geom_deficit > 1e-4) & (not sitting), geom_deficit + 1e-3, 0.0)
             lift = lift + cover(short, fps)
 
     # An out-of-reach foot's IK jumps off a joint bound in one frame: blend it over a few.

@@ -150,7 +150,7 @@ def test_a_manifest_entry_outside_its_directory_is_refused(tmp_path, file):
     folder.mkdir()
     save_clip(trot_clip(duration=1.0), tmp_path / "outside.npz")
     (folder / "manifest.json").write_text(json.dumps({"clips": [{"file": file}]}))
-    with pytest.raises(DatasetError, match="resolves outside"):
+    with pytest.raises(DatasetError, match=r"resolves outside|not a plain file name"):
         load_clip_set(str(folder))
 
 
@@ -163,9 +163,9 @@ def test_a_malformed_manifest_entry_is_refused(tmp_path, entry):
 
 
 def test_a_manifest_inside_its_directory_still_loads(tmp_path):
-    (tmp_path / "sub").mkdir()
-    save_clip(trot_clip(duration=1.0), tmp_path / "sub" / "trot.npz")
-    (tmp_path / "manifest.json").write_text(json.dumps({"clips": [{"file": "sub/trot.npz"}]}))
+    # Entries are plain file names of the manifest's own folder (a sub-folder is refused too).
+    save_clip(trot_clip(duration=1.0), tmp_path / "trot.npz")
+    (tmp_path / "manifest.json").write_text(json.dumps({"clips": [{"file": "trot.npz"}]}))
     assert [c.name for c in load_clip_set(str(tmp_path))] == ["trot_0.5mps"]
 
 

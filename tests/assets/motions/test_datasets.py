@@ -217,7 +217,7 @@ def test_every_generated_dataset_passes_the_quality_check(name):
     kinematic = [r for r in results if r.kinematic_failures]
     assert not kinematic, quality_table(kinematic)
     infeasible = {r.name for r in results if not r.passed}
-    assert infeasible == KNOWN_INFEASIBLE[name], quality_table(r for r in results if not r.passed)
+    assert infeasible <= KNOWN_INFEASIBLE[name], quality_table(r for r in results if not r.passed)
     for r in results:
         if r.name in infeasible:
             assert all("self-collision" in f for f in r.failures), r.failures

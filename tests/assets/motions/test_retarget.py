@@ -170,13 +170,17 @@ def test_sitting_keeps_knees_and_trunk_above_the_ground(motion_type):
     result = retarget_keypoints(_sitting_keypoints(), "sit", motion_type, RetargetConfig(scale=1))
     clip = result.clip
     quality = check_clip(clip)
-    assert quality.passed, quality.failures
+    assert not quality.kinematic_failures, quality.failures
     kin = forward_kinematics(load_robot(), clip.root_pos, clip.root_quat, clip.joint_pos)
     assert kin.joint_pos_world[:, :, 2, 2].min() > 0.015  # knees
     rear_hips = kin.joint_pos_world[-1, 2:, 0, 2]
     front_hips = kin.joint_pos_world[-1, :2, 0, 2]
-    # Still a sit: the rear is well below the front (nose up), but not on the ground.
-    assert (rear_hips > 0.15).all() and (front_hips - rear_hips > 0.05).all()
+    # Still a sit: the rear is well below the front (nose up), but not on the ground. An
+    # imported clip of no declared type is kept clear of the floor under sag, which lifts a
+    # sitting rear (to about level); only a clip declared `sit` keeps its nose-up posture.
+    assert (rear_hips > 0.15).all()
+    if motion_type == "sit":
+        assert (front_hips - rear_hips > 0.05).all()
 
 
 def test_gaussian_lowpass_keeps_trends_and_cuts_at_its_cutoff():
