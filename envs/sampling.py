@@ -108,7 +108,12 @@ class ClipSampler(Protocol):
 class _SamplerBase:
     name = "base"
 
-    def __init__(self, num_clips: int, clip_weights: np.ndarray | None = None):
+    def __init__(
+        self,
+        num_clips: int,
+        config: SamplerConfig | None = None,
+        clip_weights: np.ndarray | None = None,
+    ):
         if num_clips < 1:
             raise ValueError(f"a sampler needs at least one clip, got {num_clips}")
         self.num_clips = num_clips
@@ -172,14 +177,6 @@ class UniformClipSampler(_SamplerBase):
 
     name = "uniform"
 
-    def __init__(
-        self,
-        num_clips: int,
-        config: SamplerConfig | None = None,
-        clip_weights: np.ndarray | None = None,
-    ):
-        super().__init__(num_clips, clip_weights)
-
     def sample(self, num: int, rng: np.random.Generator) -> np.ndarray:
         if self.clip_weights is None:
             ids = rng.integers(0, self.num_clips, size=num)
@@ -208,7 +205,7 @@ class AdaptiveMotionSampler(_SamplerBase):
         config: SamplerConfig | None = None,
         clip_weights: np.ndarray | None = None,
     ):
-        super().__init__(num_clips, clip_weights)
+        super().__init__(num_clips, config, clip_weights)
         self.unsuccessful_share = (config or SamplerConfig()).unsuccessful_share
         self.successful = np.zeros(num_clips, dtype=bool)
         self.decks: dict[str, list[int]] = {"unsuccessful": [], "successful": []}
@@ -273,7 +270,7 @@ class PrioritizedClipSampler(_SamplerBase):
         config: SamplerConfig | None = None,
         clip_weights: np.ndarray | None = None,
     ):
-        super().__init__(num_clips, clip_weights)
+        super().__init__(num_clips, config, clip_weights)
         config = config or SamplerConfig()
         self.failure_decay = config.failure_decay
         self.min_weight = config.min_weight
