@@ -57,6 +57,20 @@ straightens the legs and raises the knees, not a floor) and the fit runs again. 
 standing with its rear calves almost flat, which the A1's PD sag would put on the floor,
 comes out standing a little taller. ``info["clearance_adjusted_frames"]`` counts the frames
 the lift changed.
+
+Held poses (all four feet down, the source's trunk under ``settle_speed``, for 0.25 s or more)
+must also stay clear as the robot settles on its PD servos (:mod:`quadmimic.assets.motions.
+settle`, simulated from rest): a dog stands with its hind paws ~10 cm forward of its hips,
+over which the A1 on kp = 50 tips back until a calf meets the floor. A held run that does not
+settle clear first moves its feet toward under their hips (``stance_tuck``, half the way per
+refit, blended in and out over ~0.2 s), then lifts its pairs by what is still missing
+(``settle_step`` at most per refit); runs that settle clear keep the source's placement
+(``info["settle_adjusted_frames"]``).
+
+After the stance locks, legs that would pass through each other (a turning dog's crossed
+fore legs, a hind paw landing on the fore paw) have their swing feet moved sideways around
+the other leg (:mod:`quadmimic.assets.motions.retarget_separation`; stance feet stay;
+``info["separation_adjusted_frames"]``).
 """
 
 from __future__ import annotations
@@ -70,11 +84,11 @@ import numpy as np
 from quadmimic.assets.motions.clip import MotionClip
 from quadmimic.assets.motions.feasibility import pair_sag_clearance
 from quadmimic.assets.motions.quality import QualityThresholds
-from quadmimic.assets.motions.retarget_contacts import (
-    clean_phases,
-    run_labels,
-)
+from quadmimic.assets.motions.retarget_contacts import clean_phases, run_labels
 from quadmimic.assets.motions.retarget_filters import cover, gaussian_lowpass, resample, smooth_max
+from quadmimic.assets.motions.retarget_ik import STANCE_WEIGHTS, SWING_WEIGHTS, bounded_leg_ik
+from quadmimic.assets.motions.retarget_separation import separate_feet
+from quadmimic.assets.motions.retarget_settle import held_frames, runs_needing, settle_deficit
 from quadmimic.assets.motions.retarget_speed import limit_joint_speed
 from quadmimic.assets.motions.retarget_stance import project_reachable, reachable_locks
 from quadmimic.assets.robot.kinematics import forward_kinematics, trunk_corners
@@ -131,6 +145,27 @@ class RetargetConfig:
     (:attr:`~quadmimic.assets.motions.quality.QualityThresholds.sag_margin`, stance feet
     held): the check passes with 4 mm to spare for the IK's and the smoothing's error. A
     negative value never lifts (importer version 2's clips)."""
+    settle_speed: float = 0.1
+    """m/s: frames whose source trunk moves slower than this (horizontally, over 0.1 s) are
+    held poses, which must also stay ``geom_clearance`` clear when the robot settles on its
+    PD servos (:mod:`quadmimic.assets.motions.settle`); zero or less: no settle (importer
+    version 3's clips)."""
+    leg_across: float = 0.06
+    """m: the least sideways gap between the left and right feet of a pair, and (``leg_along``)
+    between a front and a rear foot of a side: a swing foot moves out around the other leg
+    (:mod:`quadmimic.assets.motions.retarget_separation`). Negative: legs may cross
+    (importer version 3's clips)."""
+    leg_along: float = 0.06
+    stance_tuck: float = 1.0
+    """Held frames move each foot this fraction of its fore-aft offset from its hip toward
+    under the hip (blended in and out over ~0.2 s). A dog stands with its hind paws tucked
+    ~10 cm forward of its hips; the A1 on soft servos tips back over feet placed so. 0: the
+    source's placement."""
+    settle_stride: int = 6
+    """Every this many held frames settle (the rest interpolate): a pose settles in ~20 ms."""
+    settle_step: float = 0.01
+    """m: the most one refit lifts a pair for the settle. A crouch the servos cannot hold
+    folds all the way (its calf would sink 10 cm), which says to lift, not by how much."""
     max_joint_speed: float = 24.0
     """rad/s: a leg step faster than this (an out-of-reach foot's IK jumping off a joint
     bound) is blended away (:mod:`quadmimic.assets.motions.retarget_speed`); the generator's
@@ -146,6 +181,8 @@ class RetargetConfig:
                 raise ValueError(f"RetargetConfig.{name} must be positive")
         if not 0.0 <= self.ground_percentile <= 100.0:
             raise ValueError("RetargetConfig.ground_percentile must be in [0, 100]")
+        if self.settle_stride < 1 or self.settle_step <= 0:
+            raise ValueError("RetargetConfig: settle_stride >= 1 and settle_step > 0")
         if self.min_phase_frames < 1 or self.knee_iterations < 0:
             raise ValueError("RetargetConfig: min_phase_frames >= 1 and knee_iterations >= 0")
 
@@ -280,18 +317,36 @@ def retarget_keypoints(
     limits = QualityThresholds()
 
     labels = run_labels(contacts)
+    sitting = motion_type in SIT_MOTION_TYPES  # a sit is meant to bring knees and calves down
+    still = held_frames(hips, contacts, fps, -1.0 if sitting else cfg.settle_speed)
+    settle_lifted = np.zeros(frames, dtype=bool)
+    tuck_level = np.zeros(frames)  # per held run: 0 (the source's feet) .. 1 (stance_tuck)
+    tuck = np.zeros(frames)
     for _ in range(cfg.knee_iterations + 1):
         pos, rot = _root_frame(hips, half_length, floors, lift)
         quat = matrix_to_quat(rot)
         heading = _unit(rot[:, :2, 0])
         side = np.stack([-heading[:, 1], heading[:, 0], np.zeros(frames)], axis=1)
         a1_hips = pos[:, None, :] + np.einsum("nij,lj->nli", rot, hip_origin)
-        raw = a1_hips + (toes - hips) + side[:, None, :] * lateral[None, :, None]
+        offset = toes - hips
+        ahead = np.einsum("tlj,tj->tl", offset[..., :2], heading)
+        offset[..., :2] -= (tuck[:, None] * ahead)[..., None] * heading[:, None, :]
+        raw = a1_hips + offset + side[:, None, :] * lateral[None, :, None]
         raw[..., 2] = radius + np.maximum(height, cfg.swing_clearance)
         raw = project_reachable(robot, raw, contacts, pos, rot, quat, cfg.swing_clearance)
         targets, pos, rot, joints, held = reachable_locks(
             robot, raw, contacts, labels, pos, rot, fps, cfg.trunk_cutoff_hz
         )
+        # Legs that would cross: their swing feet move out around the other leg (the stance
+        # feet and their locks stay), and only those legs are solved again.
+        targets, spread = separate_feet(
+            targets, held, pos, side, fps, cfg.leg_across, cfg.leg_along
+        )
+        if (spread > 0).any():
+            weights = np.where(held[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
+            feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
+            moved = np.repeat(spread > 0, 3, axis=1)
+            joints = np.where(moved, bounded_leg_ik(robot, feet_base, weights, rot), joints)
         quat = matrix_to_quat(rot)
         knees, _ = _knee_and_depth(robot, pos, quat, joints)
         deficit = cfg.knee_clearance - knees  # (T, 4)
@@ -299,13 +354,25 @@ def retarget_keypoints(
         geom_deficit = cfg.geom_clearance - pair_sag_clearance(
             robot, pos, quat, joints, limits.sag_margin, limits.contact_margin
         )
-        if max(pair_deficit.max(), geom_deficit.max()) <= 1e-4:
+        settle_short = settle_deficit(
+            pos, quat, joints, still, cfg.geom_clearance, cfg.settle_stride, cfg.settle_step
+        )
+        # A held run that does not settle clear first moves its feet toward under the hips
+        # (half the way per refit); once they are there, its pairs lift instead.
+        tucking = runs_needing(still, (settle_short > 1e-4).any(axis=1)) & (tuck_level < 1.0)
+        tucking &= cfg.stance_tuck > 0
+        if tucking.any():
+            tuck_level = np.where(tucking, np.minimum(tuck_level + 0.5, 1.0), tuck_level)
+            tuck = cfg.stance_tuck * np.clip(gaussian_lowpass(tuck_level, fps, 2.0), 0.0, 1.0)
+            settle_short = np.where(tucking[:, None], 0.0, settle_short)
+        settle_lifted |= (settle_short > 1e-4).any(axis=1) | tucking
+        geom_deficit = np.maximum(geom_deficit, settle_short)
+        if max(pair_deficit.max(), geom_deficit.max()) <= 1e-4 and not tucking.any():
             break
         if pair_deficit.max() > 1e-4:
             floors = floors + cover(pair_deficit, fps) + 1e-3
         if geom_deficit.max() > 1e-4:
             # A sit is meant to bring its knees and calves down: its own floors hold it.
-            sitting = motion_type in SIT_MOTION_TYPES
             short = np.where((geom_deficit > 1e-4) & (not sitting), geom_deficit + 1e-3, 0.0)
             lift = lift + cover(short, fps)
 
@@ -325,6 +392,8 @@ def retarget_keypoints(
             "unheld_contact_frames": int((contacts & ~held).sum()),
             "reach_adjusted_frames": adjusted,
             "clearance_adjusted_frames": int((lift > 1e-9).any(axis=1).sum()),
+            "settle_adjusted_frames": int(settle_lifted.sum()),
+            "separation_adjusted_frames": int((spread > 1e-9).any(axis=1).sum()),
         }
     )
     clip = MotionClip(name, motion_type, fps, pos, quat, joints, clip_info, keypoints.source)

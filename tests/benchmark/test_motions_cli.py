@@ -93,10 +93,15 @@ def test_replay_of_standing_is_clean_and_of_a_sagging_calf_is_not(tmp_path, caps
     out = capsys.readouterr().out
     assert "1 of 1 windows clean" in out
     # dog_walk00's first 1.5 s retargeted as importer version 2 did: its hind calves sag
-    # onto the floor within a few control steps; as retargeted now they do not at once.
+    # onto the floor within a few control steps.
     path = shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt"
     old = import_motion(path, trim=(0, 90), config=RetargetConfig(geom_clearance=-1.0))
     save_clip(old, tmp_path / "old.npz")
     assert main(["motions", "replay", str(tmp_path / "old.npz"), "--standing"]) == 1
     out = capsys.readouterr().out
     assert "contact at 0." in out and "0 of 1 standing segments clean" in out
+    # As retargeted now (feet under the hips where the dog holds still, and a pose that
+    # settles clear on the servos) it stands through its whole standing segment.
+    save_clip(import_motion(path, trim=(0, 90)), tmp_path / "new.npz")
+    assert main(["motions", "replay", str(tmp_path / "new.npz"), "--standing"]) == 0
+    assert "1 of 1 standing segments clean" in capsys.readouterr().out

@@ -13,6 +13,8 @@ from quadmimic.assets.motions.feasibility import collision_model, feasibility, s
 from quadmimic.assets.motions.importers import import_motion
 from quadmimic.assets.motions.quality import QualityThresholds, check_clip, quality_table
 from quadmimic.assets.motions.retarget import RetargetConfig
+from quadmimic.assets.motions.retarget_separation import separate_feet
+from quadmimic.assets.motions.settle import pair_settled_clearance
 from quadmimic.assets.robot.ik import leg_ik
 from quadmimic.assets.robot.kinematics import forward_kinematics
 from quadmimic.assets.robot.model import load_robot
@@ -122,8 +124,8 @@ def test_feasibility_can_be_switched_off():
 @pytest.mark.parametrize("name", ["dog_walk00", "dog_run00", "dog_turn00"])
 def test_standing_starts_of_real_captures_are_flagged_then_retargeted_clear(name, shared_motions):
     """The first 1.5 s of each: the dog stands with its hind calves almost flat; 1 cm of PD sag
-    put them on the floor (importer version 2). The lift keeps them clear, the speed limit
-    holds, and the frames it changed are counted."""
+    put them on the floor (importer version 2). The lift keeps them clear, the held stance
+    settles clear, the speed limit holds, and the frames it changed are counted."""
     path = shared_motions / "dog_keypoints" / f"{name}_joint_pos.txt"
     old = import_motion(path, name=name, trim=(0, 90), config=RetargetConfig(geom_clearance=-1.0))
     before = check_clip(old)
@@ -134,3 +136,33 @@ def test_standing_starts_of_real_captures_are_flagged_then_retargeted_clear(name
     assert after.passed, after.failures
     assert after.sag_clearance >= 0 and after.peak_joint_speed <= 24.0
     assert 0 < new.info["clearance_adjusted_frames"] <= new.num_frames
+    # On the servos (kp = 50) its held stance sinks 3.5-4.5 cm and tips back over the dog's
+    # tucked hind feet; moved and lifted, it settles clear (the frames are counted).
+    assert 0 < new.info["settle_adjusted_frames"] <= new.num_frames
+    settled = pair_settled_clearance(new.root_pos[:1], new.root_quat[:1], new.joint_pos[:1])
+    assert settled.min() >= 0.0
+
+
+def test_a_swing_foot_crossing_under_the_other_leg_moves_out_and_stance_feet_stay():
+    """Front pair: FR swings across under the planted FL (as a turning dog's do). Its target
+    moves out to the right by what the gap lacks, smoothly in time; FL and every contact
+    frame keep their targets."""
+    frames, fps = 30, 60.0
+    pos = np.zeros((frames, 3))
+    side = np.tile([0.0, 1.0, 0.0], (frames, 1))  # heading +x: left is +y
+    raw = np.zeros((frames, 4, 3))
+    raw[..., 1] = np.array([-0.13, 0.13, -0.13, 0.13])
+    raw[5:25, 0, 1] = 0.13 - 0.02  # FR 2 cm right of FL: 4 cm short of the 6 cm gap
+    contacts = np.ones((frames, 4), dtype=bool)
+    contacts[3:27, 0] = False  # FR swings
+    out, shift = separate_feet(raw, contacts, pos, side, fps, across=0.06, along=0.06)
+    np.testing.assert_array_equal(out[:, 1:], raw[:, 1:])
+    np.testing.assert_array_equal(out[contacts[:, 0], 0], raw[contacts[:, 0], 0])
+    gap = out[5:25, 1, 1] - out[5:25, 0, 1]
+    assert gap[3:-3].min() >= 0.06 - 1e-9  # the full gap once the lift-off ramp is past
+    assert (shift[:, 1:] == 0).all() and shift[:, 0].max() > 0.04 - 1e-9
+    assert np.abs(np.diff(shift[:, 0])).max() < 0.03  # no jump: a smooth bend
+    apart = raw.copy()
+    apart[:, 0, 1] = -0.2
+    same, none = separate_feet(apart, contacts, pos, side, fps, across=0.06, along=0.06)
+    assert (none == 0).all() and same is apart

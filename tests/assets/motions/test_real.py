@@ -58,11 +58,11 @@ def in_built(built, shared_motions, monkeypatch) -> Path:
     return built / "motions" / "real"
 
 
-# The real clips the feasibility check still flags after retargeting: legs that cross under a
-# turning dog (dog_turn00: a fore foot on the other fore calf, 48 frames) and a hind foot on a
-# fore foot in a gallop stride (dog_run01, 2 frames). The retargeter keeps non-foot geoms off
-# the floor; it does not yet separate legs.
-KNOWN_SELF_COLLIDING = {"dog_turn00", "dog_run01"}
+# The real clips the feasibility check still flags after retargeting. The retargeter keeps
+# non-foot geoms off the floor and moves swing feet around the other legs (dog_run01's hind
+# foot on its fore foot, dog_turn00's crossed fore legs: 48 frames before); dog_turn00 still
+# has a few frames where the turning dog's feet meet with both planted or both just lifting.
+KNOWN_SELF_COLLIDING = {"dog_turn00"}
 
 
 def test_every_real_file_imports_and_passes_looped_ones_at_ten_seconds(in_built):
@@ -114,6 +114,6 @@ def test_a_second_build_is_a_no_op_and_a_changed_clip_is_rebuilt(in_built, capsy
     assert load_clip(in_built / "dog_pace.npz").name == "dog_pace"
     after = {p.name: p.stat().st_mtime_ns for p in in_built.glob("*.npz")}
     assert [n for n in before if after[n] != before[n]] == ["dog_pace.npz"]  # only it redone
-    assert main(["motions", "check", "real"]) == 1  # the two self-colliding clips
-    assert "13 of 15 clips passed" in capsys.readouterr().out
+    assert main(["motions", "check", "real"]) == 1  # the self-colliding clip
+    assert f"{15 - len(KNOWN_SELF_COLLIDING)} of 15 clips passed" in capsys.readouterr().out
     assert os.environ[real.REAL_MOTIONS_ENV]  # the fixture's setting was used

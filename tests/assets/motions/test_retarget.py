@@ -52,8 +52,9 @@ def imported(shared_motions) -> dict:
 
 def test_every_shared_clip_imports_and_passes_the_quality_checks(imported):
     results = [check_clip(clip) for clip in imported.values()]
-    # dog_turn00 crosses its fore legs in the turn (a self-collision the retargeter does not
-    # undo yet); everything else passes, and every clip clears the floor under sag.
+    # dog_turn00's feet still meet in a few frames of the turn (both planted, or both just
+    # lifting: a self-collision the retargeter does not undo yet); everything else passes,
+    # and every clip clears the floor under sag.
     assert all(r.passed for r in results if r.name != "dog_turn00"), quality_table(results)
     assert all(not r.kinematic_failures and r.sag_clearance >= 0 for r in results)
     for (fmt, name), clip in imported.items():
