@@ -74,7 +74,8 @@ def _import(args: argparse.Namespace) -> int:
 
 
 def import_summary(clip) -> str:
-    """One line: the source format, its loop and how many frames the reach limit adjusted."""
+    """One line: the source format, its loop, how many frames the reach limit adjusted, and
+    how many the floor, settle and leg-separation fixes changed (where any did)."""
     info = clip.info
     loop = info.get("loop") or {}
     looped = (
@@ -86,9 +87,19 @@ def import_summary(clip) -> str:
         else "not looped"
     )
     reach = info.get("reach_adjusted_frames", 0)
+    changed = ", ".join(
+        f"{info[key]} {what}"
+        for key, what in (
+            ("clearance_adjusted_frames", "lifted clear of the floor"),
+            ("settle_adjusted_frames", "held poses made to settle clear"),
+            ("separation_adjusted_frames", "with a swing foot moved around another leg"),
+        )
+        if info.get(key)
+    )
     return (
         f"{clip.name}: {info.get('source_format', '?')} {info.get('source_file', '')}, "
         f"{looped}; {reach} of {clip.num_frames} frames adjusted to stay within reach"
+        + (f"; frames {changed}" if changed else "")
     )
 
 

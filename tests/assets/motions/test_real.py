@@ -96,7 +96,8 @@ def test_the_manifest_holds_each_clips_provenance(in_built, shared_motions):
         assert (shared_motions / source["licence_file"]).is_file()
         assert source["licence"].startswith(("CC BY-NC 4.0", "Apache-2.0"))
         assert len(source["sha256"]) == 64 and entry["importer_version"] == IMPORTER_VERSION
-        assert isinstance(entry["reach_adjusted_frames"], int)
+        for key in ("reach", "clearance", "settle", "separation"):
+            assert isinstance(entry[f"{key}_adjusted_frames"], int), key
         assert load_clip(in_built / entry["file"]).num_frames == entry["frames"]
     # The directory is a clip set by itself too, in the manifest's order.
     assert [c.name for c in load_clip_set(str(in_built))] == [s.name for s in real.SOURCES]
