@@ -49,6 +49,8 @@ COMMAND_MODULES = (
     "quadmimic.benchmark.experiments_cli",
     "quadmimic.benchmark.sweep_cli",
     "quadmimic.benchmark.export_cli",
+    "quadmimic.benchmark.zoo_cli",
+    "quadmimic.benchmark.demo_cli",
 )
 
 

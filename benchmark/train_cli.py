@@ -119,9 +119,10 @@ def _eval(args: argparse.Namespace) -> int:
         # The exported file alone: onnxruntime, no torch or SB3 imported on this path.
         from quadmimic.agents.onnx_policy import evaluate_exported
         from quadmimic.agents.run_dir import RunDirectory
+        from quadmimic.agents.zoo import resolve_policy
 
         exported, result = evaluate_exported(
-            args.policy,
+            resolve_policy(args.policy),
             args.clips,
             args.friction,
             args.backend,
@@ -242,7 +243,10 @@ def register(sub: argparse._SubParsersAction, perf_sub: argparse._SubParsersActi
     ev = sub.add_parser("eval", help="evaluate a run's policy on every clip of a set")
     ev.add_argument("run", nargs="?", help="run directory or name under runs/")
     ev.add_argument(
-        "--policy", metavar="FILE", help="an exported policy.onnx instead of a run (bench export)"
+        "--policy",
+        metavar="FILE",
+        help="an exported policy.onnx instead of a run (bench export), or zoo:NAME (bench zoo "
+        "list)",
     )
     ev.add_argument("--clips", help="clip set (default: the run's training clips)")
     ev.add_argument("--friction", type=float, help="ground friction μ (default: as trained)")
