@@ -8,14 +8,18 @@ strict: true
 # The hooks are build code, not pages.
 exclude_docs: |
   hooks/
-# The sample reports are pages of the site, reached by links rather than the nav.
+# The sample reports and the zoo's model cards are pages of the site, reached by links
+# rather than the nav.
 not_in_nav: |
   /examples/
+  /zoo/
 hooks:
   # The CLI reference, generated from benchmark/cli.py's argparse parsers at build time.
   - docs/hooks/cli_reference.py
   # reports/examples/ (the checked-in sample reports and their figures) served as examples/.
   - docs/hooks/examples.py
+  # assets/policies/*/MODEL_CARD.md (the zoo's model cards) served as zoo/<name>.md.
+  - docs/hooks/zoo_cards.py
 theme:
   name: material
   features:
@@ -59,4 +63,5 @@ nav:
   - Backends and the device path: backends.md
   - Reliability: reliability.md
   - Results: results.md
+  - Model zoo and demo: zoo.md
   - CLI reference: cli.md

@@ -6,8 +6,9 @@ They are written into ``OUT/clips/`` one by one (:func:`write_clips`): a generat
 made from its dataset's spec entry (the same bytes a build writes, without building the 48
 clips), a real one is imported from its source file unless ``real`` is already built.
 Then the policy (a copy of the zoo's files in ``OUT``) is evaluated on them as
-``bench eval --policy`` evaluates, every clip recorded: ``OUT/eval/demo.csv``, the Rerun
-recordings ``OUT/recordings/demo/<clip>.rrd``, and ``OUT/report.html`` (from ``report.md``),
+``bench eval --policy`` evaluates, one clip at a time, each recorded:
+``OUT/eval/demo-<clip>.csv``, the Rerun recordings ``OUT/recordings/demo-<clip>/<clip>.rrd``,
+and ``OUT/report.html`` (from ``report.md``),
 whose replays play in place once served by ``bench report serve OUT``.
 """
 
@@ -79,14 +80,12 @@ def real_clip(name: str) -> MotionClip:
     )
 
 
-def write_clips(folder: Path, include_real: bool = True) -> tuple[Path, str | None]:
-    """The demo's clips as ``.npz`` files in ``folder`` (nothing else left there); the folder
-    and why the real clip is missing (None: it is there)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    for old in folder.glob("*.npz"):
-        old.unlink()
-    for dataset, name in GENERATED_CLIPS:
-        save_clip(generated_clip(dataset, name), folder / f"{name}.npz")
+def write_clips(folder: Path, include_real: bool = True) -> tuple[list[Path], str | None]:
+    """The demo's clips, each as ``folder/<clip>/<clip>.npz`` (a clip set of one: a batch
+    would step every env until its longest clip ends); their files and why the real clip is
+    missing (None: it is there)."""
+    shutil.rmtree(folder, ignore_errors=True)  # only this demo's clips
+    clips = [generated_clip(dataset, name) for dataset, name in GENERATED_CLIPS]
     note = None
     if not include_real:
         note = "left out (--no-real)"
@@ -96,8 +95,8 @@ def write_clips(folder: Path, include_real: bool = True) -> tuple[Path, str | No
             "to the folder holding dog_keypoints/ and laikago_clips/)"
         )
     else:
-        save_clip(real_clip(REAL_CLIP), folder / f"{REAL_CLIP}.npz")
-    return folder, note
+        clips.append(real_clip(REAL_CLIP))
+    return [save_clip(clip, folder / clip.name / f"{clip.name}.npz") for clip in clips], note
 
 
 def run_demo(name: str = "tracking", out: Path | str | None = None, include_real: bool = True):
@@ -107,16 +106,21 @@ def run_demo(name: str = "tracking", out: Path | str | None = None, include_real
     source = zoo_dir(name)
     out = Path(out) if out else data_home() / "demo" / name
     policy = working_copy(source, out)
-    clips, note = write_clips(out / "clips", include_real)
-    names = sorted(p.stem for p in clips.glob("*.npz"))
-    shutil.rmtree(out / "recordings" / TAG, ignore_errors=True)  # only this demo's clips
-    _, result = evaluate_exported(policy, clips=str(clips), record=names, tag=TAG)
-    recordings = write_recordings(RunDirectory(out), result.rollouts)
+    files, note = write_clips(out / "clips", include_real)
+    for old in (out / "recordings").glob(f"{TAG}-*"):
+        shutil.rmtree(old)  # only this demo's clips
+    rows, recordings = [], []
+    for file in files:
+        tag = f"{TAG}-{file.stem}"
+        _, result = evaluate_exported(policy, clips=str(file.parent), record=[file.stem], tag=tag)
+        rows.append(result.per_clip)
+        recordings += write_recordings(RunDirectory(out), result.rollouts)
+    per_clip = pd.concat(rows, ignore_index=True)
     markdown = write_atomic(
-        out / "report.md", _page(name, read_card(source), result.per_clip, recordings, note)
+        out / "report.md", _page(name, read_card(source), per_clip, recordings, note)
     )
     page = build_html(markdown)
-    return DemoResult(out, page, recordings, result.per_clip, note, time.perf_counter() - began)
+    return DemoResult(out, page, recordings, per_clip, note, time.perf_counter() - began)
 
 
 def _page(name: str, card: dict, per_clip: pd.DataFrame, recordings: list[Path], note) -> str:
@@ -138,8 +142,8 @@ def _page(name: str, card: dict, per_clip: pd.DataFrame, recordings: list[Path],
         )
     lines += ["", "## Replays", ""]
     lines += [
-        f"- [{path.stem}](recordings/{TAG}/{path.name}): the robot (orange) over its "
-        "reference (blue)"
+        f"- [{path.stem}]({path.relative_to(path.parents[2]).as_posix()}): the robot "
+        "(orange) over its reference (blue)"
         for path in recordings
     ]
     if note:

@@ -3,6 +3,8 @@
 :func:`evaluate_card` evaluates an exported policy (``policy.onnx`` + ``policy.json``) the
 way ``bench eval --policy`` does, on
 
+- its own training clips (the spec's clip set; skipped when that needs the real files and
+  they are absent);
 - ``validation``: the 47 random-mixed clips and the star trace it never trained on;
 - the star trace (``validation:star``) at μ 0.3, 0.8 and 1.5;
 - ``real``: the 15 real clips, each labelled with its split (``real_train`` / ``real_heldout``),
@@ -81,10 +83,12 @@ class TrainingFacts:
         unknown = sorted(set(data) - set(cls.__dataclass_fields__))
         if unknown:
             raise ConfigError(f"{where}: unknown training fact(s) {', '.join(unknown)}")
+        required = ("command", "wall_s", "machine", "date")
+        missing = [name for name in required if name not in data]
+        if missing:
+            raise ConfigError(f"{where}: missing training fact(s) {', '.join(missing)}")
         try:
             return cls(**data)
-        except TypeError as exc:  # a required fact left out
-            raise ConfigError(f"{where}: {exc}") from None
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
 
@@ -125,7 +129,18 @@ def evaluate_card(policy_path: Path | str, real: bool | None = None) -> dict[str
     real = real_motions.available() if real is None else real
     with tempfile.TemporaryDirectory(prefix="quadmimic_card_") as tmp:
         policy = working_copy(Path(policy_path).parent, Path(tmp))
-        friction = load_spec(policy).config.task.sim.friction
+        config = load_spec(policy).config
+        friction = config.task.sim.friction
+        training = None
+        if real or not _needs_real(config.clips):
+            _, result = evaluate_exported(policy, clips=config.clips, tag="training")
+            training = {
+                "set": config.clips,
+                "friction": friction,
+                **_counts(_rows(result.per_clip)),
+                "by_type": result.by_type.reset_index().to_dict(orient="records"),
+                "per_clip": _rows(result.per_clip),
+            }
         _, validation = evaluate_exported(policy, clips=VALIDATION, tag="validation")
         rows = _rows(validation.per_clip)
         star = {}
@@ -133,6 +148,7 @@ def evaluate_card(policy_path: Path | str, real: bool | None = None) -> dict[str
             _, result = evaluate_exported(policy, clips=STAR, friction=mu, tag=f"star-mu{mu:g}")
             star[f"{mu:g}"] = _rows(result.per_clip)[0]
         evaluations: dict[str, Any] = {
+            "training": training,
             "validation": {
                 "set": VALIDATION,
                 "friction": friction,
@@ -155,6 +171,14 @@ def evaluate_card(policy_path: Path | str, real: bool | None = None) -> dict[str
         else:
             evaluations["real"] = None
     return evaluations
+
+
+def _needs_real(spec: str) -> bool:
+    """Whether clip set ``spec`` names the real clips (which need their files)."""
+    from quadmimic.assets.motions import real as real_motions
+
+    parts = (p.strip().split("*")[0].split(":")[0] for p in spec.split("+"))
+    return any(p == real_motions.REAL_DATASET or p in real_motions.SPLITS for p in parts)
 
 
 def clip_set_sha256(spec: str) -> tuple[int, str]:
@@ -226,8 +250,12 @@ def summary_line(card: dict[str, Any]) -> str:
     v = ev["validation"]
     star = ev["star"]["frictions"]
     tracked_mu = [mu for mu, row in star.items() if row["tracked"]]
+    train = ev.get("training")
     parts = [
-        f"tracks {v['tracked']} of {v['clips']} validation clips (survives {v['survived']})",
+        f"tracks {train['tracked']} of its {train['clips']} training clips"
+        if train
+        else "was not evaluated on its training clips (the real motion files were absent)",
+        f"{v['tracked']} of {v['clips']} validation clips (survives {v['survived']})",
         "tracks the 40 s star at μ " + ", ".join(tracked_mu)
         if tracked_mu
         else "does not track the 40 s star at any of μ " + ", ".join(star),
@@ -302,6 +330,19 @@ def render_card(card: dict[str, Any]) -> str:
     ]
     if t.get("notes"):
         lines += ["", t["notes"]]
+    train = ev.get("training")
+    lines += ["", "## Training clips", ""]
+    if train is None:
+        lines.append("Not evaluated: the real motion files were absent when this card was made.")
+    else:
+        lines += [
+            f"`bench eval --policy zoo:{name} --clips {train['set']}` (μ {train['friction']:g}): "
+            f"{train['tracked']}/{train['clips']} tracked, {train['survived']}/{train['clips']} "
+            f"survived, mean CoM error {train['com_error_mean']:.3f} m. Per motion type (per "
+            "clip in `card.json`):",
+            "",
+        ]
+        lines += _by_type_table(train["by_type"])
     v = ev["validation"]
     lines += [
         "",
@@ -312,10 +353,7 @@ def render_card(card: dict[str, Any]) -> str:
         f"error {v['com_error_mean']:.3f} m. Per motion type, as that command prints it:",
         "",
     ]
-    by_type = [
-        [r["motion_type"], *(_by_type_cell(c, r[c]) for c in BY_TYPE_COLUMNS)] for r in v["by_type"]
-    ]
-    lines += _table(["motion_type", *BY_TYPE_COLUMNS], by_type)
+    lines += _by_type_table(v["by_type"])
     lines += ["", "Per clip:", ""]
     lines += _table(CLIP_HEADER, [_clip_cells(r) for r in v["per_clip"]])
     lines += [
@@ -348,6 +386,11 @@ def render_card(card: dict[str, Any]) -> str:
             ["split", *CLIP_HEADER], [[r["split"], *_clip_cells(r)] for r in real["per_clip"]]
         )
     return "\n".join(lines) + "\n"
+
+
+def _by_type_table(rows: list[dict[str, Any]]) -> list[str]:
+    cells = [[r["motion_type"], *(_by_type_cell(c, r[c]) for c in BY_TYPE_COLUMNS)] for r in rows]
+    return _table(["motion_type", *BY_TYPE_COLUMNS], cells)
 
 
 def _by_type_cell(column: str, value: Any) -> str:
