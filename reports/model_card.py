@@ -252,7 +252,8 @@ def summary_line(card: dict[str, Any]) -> str:
     tracked_mu = [mu for mu, row in star.items() if row["tracked"]]
     train = ev.get("training")
     parts = [
-        f"tracks {train['tracked']} of its {train['clips']} training clips"
+        f"tracks {train['tracked']} of its {train['clips']} training clips (survives "
+        f"{train['survived']})"
         if train
         else "was not evaluated on its training clips (the real motion files were absent)",
         f"{v['tracked']} of {v['clips']} validation clips (survives {v['survived']})",

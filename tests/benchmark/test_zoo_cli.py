@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -53,9 +54,9 @@ def test_demo_writes_verified_recordings_and_a_page(tmp_path, capsys):
     assert {"star_000", "random_mixed_000"} <= names
     assert (out / "report.html").is_file() and (out / "viewer" / "index.html").is_file()
     page = (out / "report.html").read_text()
+    assert page.count('class="replay"') == len(result["recordings"]) == len(names)
     for recording in result["recordings"]:
-        assert recording.endswith(".rrd")
-        assert f"{recording.rsplit('/', 1)[-1]}" in page or "replays/" in page
+        assert recording.endswith(".rrd") and Path(recording).is_file()
     rerun = shutil.which("rerun")
     if rerun is None:
         pytest.skip("no rerun CLI to verify the recordings with")
