@@ -72,6 +72,21 @@ def shared_motions() -> Path:
     return path
 
 
+@pytest.fixture(scope="session")
+def real_home(build_once, shared_motions) -> Path:
+    """A data directory with the ``real`` dataset built from ``shared_motions``, once per
+    session (its 15 imports are minutes). Read-only: copy it to change it."""
+    from quadmimic.assets.motions import real
+
+    def build(home: Path) -> None:
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setenv("QUADMIMIC_HOME", str(home))
+            patch.setenv(real.REAL_MOTIONS_ENV, str(shared_motions))
+            real.build_real()
+
+    return build_once("real_home", build)
+
+
 def rng(seed: int = 0) -> np.random.Generator:
     return np.random.default_rng(seed)
 

@@ -11,6 +11,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from quadmimic.agents.trainer import train
 from tests.agents.checkpoint_helpers import TINY, assert_same_tables, tiny_config
 
@@ -28,6 +30,10 @@ def _checkpoints(run) -> int:
     return len(list((run / "checkpoints").glob("iter_*"))) if run.exists() else 0
 
 
+# A reference, then three SIGKILLs at random moments and a finish: several runs' time.
+# The single kill-and-resume checks stay in the default run (tests/agents/test_resume.py,
+# tests/experiments/test_workers.py).
+@pytest.mark.slow
 def test_a_run_killed_at_random_points_ends_as_the_uninterrupted_run(tmp_path):
     reference = tmp_path / "reference"
     train(tiny_config(iterations=CHAOS["iterations"]), reference, progress=False)

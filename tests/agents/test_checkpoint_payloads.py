@@ -253,13 +253,16 @@ def test_no_planted_payload_runs_in_process(base, tmp_path, capsys):
 
 
 # The command-line cases: a payload in each file, refused or never read (each ~10 s here).
+# Every case runs in-process above; under the CLI two run by default (one refused, one never
+# read: both outcomes of each command) and the other four nightly (two CLI processes each).
+_NIGHTLY = pytest.mark.slow
 CLI_CASES = [
-    "data[policy_class]",  # an item SB3 writes serialised: never decoded
+    pytest.param("data[policy_class]", marks=_NIGHTLY),  # serialised by SB3: never decoded
     "data[verbose]",  # a serialised item where SB3 writes plain JSON: refused
     "member[policy.pth]=torch.save",
-    "member[+payload.pkl]",
-    "obs_norm[mean]=object array",
-    "state[torch_rng]=base64",
+    pytest.param("member[+payload.pkl]", marks=_NIGHTLY),
+    pytest.param("obs_norm[mean]=object array", marks=_NIGHTLY),
+    pytest.param("state[torch_rng]=base64", marks=_NIGHTLY),
 ]
 
 

@@ -294,7 +294,11 @@ def test_bench_eval_of_a_checkpoint_gives_the_training_evaluation(base):
     assert (base / "eval" / "final.csv").read_text() == training
 
 
-@pytest.mark.parametrize("threads", [1, 2], ids=["in_process", "two_workers"])
+# Two PyBullet worker processes train the same envs (tests/envs/backends/test_pybullet_backend.py
+# checks their rollouts equal one process's): that resume runs nightly.
+@pytest.mark.parametrize(
+    "threads", [1, pytest.param(2, marks=pytest.mark.slow)], ids=["in_process", "two_workers"]
+)
 def test_a_resumed_pybullet_run_is_the_uninterrupted_run(threads, tmp_path):
     """PyBullet's world file (contact warm starts included) is in the checkpoint too."""
     pytest.importorskip("pybullet")

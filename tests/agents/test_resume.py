@@ -79,6 +79,9 @@ def test_kill_then_resume_has_every_iteration_once(tmp_path):
     assert (run / "eval" / "final.csv").exists()
 
 
+# Warp's CPU device makes this minutes (kernel launches of the whole MuJoCo Warp step); the
+# device path's resume in-process is tests/agents/test_device_ppo.py's, kept in the default run.
+@pytest.mark.slow
 def test_a_killed_device_run_resumes_with_every_iteration_once(tmp_path):
     """The device path (warp, here on Warp's CPU device): SIGKILL after a checkpoint, then
     ``bench train --resume`` finishes the run, each iteration recorded once."""

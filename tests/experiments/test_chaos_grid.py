@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.agents.checkpoint_helpers import assert_same_tables
 
 KILLS = 3
@@ -33,6 +35,10 @@ def _runs(home: Path) -> list[Path]:
     return sorted(p for p in (home / "runs").iterdir() if (p / "config.json").exists())
 
 
+# A reference, then three SIGKILLs at random moments and a finish: several runs' time.
+# The single kill-and-resume checks stay in the default run (tests/agents/test_resume.py,
+# tests/experiments/test_workers.py).
+@pytest.mark.slow
 def test_a_grid_killed_at_random_points_ends_as_the_uninterrupted_grid(tmp_path):
     reference = tmp_path / "reference"
     command, env = _bench(reference, *GRID)

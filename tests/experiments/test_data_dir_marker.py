@@ -26,7 +26,9 @@ GRID = ["obs_window", "--preset", "smoke", "--seeds", "1", "--heartbeat", "1"]
 TIMEOUT_S = 600
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
+# The PostgreSQL queue runs the same worker processes as SQLite's, at twice the training: it
+# runs nightly (a server in the workflow), SQLite's in the default run.
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.slow)])
 def storage_url(request, tmp_path):
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'registry.db'}"

@@ -68,7 +68,8 @@ def _fresh_postgres_database() -> str:
     return base.rsplit("/", 1)[0] + f"/{name}"
 
 
-@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+# PostgreSQL's variant runs nightly (a server in the workflow); SQLite's in the default run.
+@pytest.mark.parametrize("backend", ["sqlite", pytest.param("postgresql", marks=pytest.mark.slow)])
 def test_four_processes_register_one_grid_on_fresh_directories(tmp_path, monkeypatch, backend):
     if backend == "postgresql" and not os.environ.get("QUADMIMIC_TEST_POSTGRES"):
         pytest.skip("QUADMIMIC_TEST_POSTGRES not set (no PostgreSQL server to test against)")

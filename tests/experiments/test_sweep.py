@@ -159,6 +159,9 @@ def test_duplicate_params_are_skipped_not_trained(tmp_path):
     _assert_no_duplicates(_study(url, _request(url)), 2)
 
 
+# Sweep processes killed and restarted until the target: minutes; the sweep's resume path
+# without the kills is test_smoke_sweep_of_three_trials_completes's study.
+@pytest.mark.slow
 def test_killed_sweep_resumes_to_its_target_without_duplicates(tmp_path):
     url = _url(tmp_path)
     request = _request(url, budget=4, pruner="none")
@@ -190,6 +193,9 @@ def test_killed_sweep_resumes_to_its_target_without_duplicates(tmp_path):
     assert metrics["iteration"].tolist() == [1, 2, 3, 4]  # resumed, each iteration once
 
 
+# Two worker processes training six trials: minutes; two grid workers sharing a registry stay
+# in the default run (tests/experiments/test_workers.py, SQLite).
+@pytest.mark.slow
 def test_two_workers_finish_a_six_trial_sweep_without_duplicates(tmp_path):
     url = _url(tmp_path)
     out = subprocess.run(

@@ -38,7 +38,9 @@ def _postgres_url() -> str:
     return base.rsplit("/", 1)[0] + f"/{name}"
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
+# The PostgreSQL queue runs the same worker processes as SQLite's, at twice the training: it
+# runs nightly (a server in the workflow), SQLite's in the default run.
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.slow)])
 def storage_url(request, tmp_path):
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'registry.db'}"

@@ -1,6 +1,8 @@
 from __future__ import annotations
 
+import json
 import re
+import shutil
 
 import pytest
 
@@ -9,15 +11,18 @@ from quadmimic.benchmark.cli import main
 from quadmimic.experiments.grid import RunRequest, run
 from quadmimic.reports.report import build_report
 from quadmimic.reports.rerun_rollout import write_recordings
+from tests.reports.conftest import SMOKE_RESULT
 
 
 @pytest.fixture(scope="module")
-def friction_sweep_smoke(tmp_path_factory):
-    home = tmp_path_factory.mktemp("home")
+def friction_sweep_smoke(smoke_home, tmp_path_factory):
+    """The session's smoke grid (its first ``run``, with the CLI's hook: each cell's stored
+    rollouts become Rerun recordings), copied, and the same request run again on the copy."""
+    first = json.loads((smoke_home.parent / SMOKE_RESULT).read_text())
+    home = tmp_path_factory.mktemp("home") / "home"
+    shutil.copytree(smoke_home, home, ignore=shutil.ignore_patterns("reports"))
     with pytest.MonkeyPatch.context() as patch:  # module scope: the autouse home is per test
         patch.setenv("QUADMIMIC_HOME", str(home))
-        # The CLI's hook: each cell's stored rollouts become Rerun recordings.
-        first = run(RunRequest("friction_sweep", "smoke"), after_cell=write_recordings)
         second = run(RunRequest("friction_sweep", "smoke"), after_cell=write_recordings)
         yield home, first, second
 

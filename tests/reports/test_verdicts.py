@@ -13,6 +13,10 @@ from quadmimic.reports.report import build_report
 from quadmimic.reports.verdicts import height_error
 
 VERDICTS = ("**reproduced**", "**contradicted**", "inconclusive")
+# The findings-smoke grid is 16 cells (8 configs x 2 seeds, PyBullet's 2x2 included): minutes
+# of training on 2 cores, so its end-to-end checks run nightly; `.ci/run` keeps the smoke grid
+# of every experiment and its report.
+SLOW_GRID = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -31,6 +35,7 @@ def _verdict_rows(text: str) -> list[list[str]]:
     return [[cell.strip() for cell in row.strip("|").split(" | ")] for row in rows]
 
 
+@SLOW_GRID
 def test_the_findings_grid_trains_every_cell_on_the_presets_recipe(findings_smoke):
     result, _ = findings_smoke
     # obs_window 2 variants, the findings set 4 (ours shared by four experiments),
@@ -39,6 +44,7 @@ def test_the_findings_grid_trains_every_cell_on_the_presets_recipe(findings_smok
     assert result["grid"].endswith("/recipe-tracking")
 
 
+@SLOW_GRID
 def test_the_report_opens_with_one_verdict_per_finding(findings_smoke):
     _, text = findings_smoke
     assert text.index("## Verdicts") < text.index("## obs_window")
@@ -60,12 +66,14 @@ def test_the_report_opens_with_one_verdict_per_finding(findings_smoke):
             assert row[4] == "2 vs 2" and " ± " in row[3], row
 
 
+@SLOW_GRID
 def test_every_section_follows_with_its_seeds(findings_smoke):
     _, text = findings_smoke
     # robustness is not in the findings-smoke `all` (tests/experiments/test_robustness.py).
     assert text.count("2 seed(s) per variant") == len(experiment_names("all", "findings-smoke"))
 
 
+@SLOW_GRID
 def test_sim2sim_is_a_two_by_two_matrix_over_seeds(findings_smoke):
     _, text = findings_smoke
     section = text.split("## sim2sim", 1)[1].split("\n## ", 1)[0]

@@ -209,7 +209,11 @@ KNOWN_INFEASIBLE = {
 }
 
 
-@pytest.mark.parametrize("name", ["smoke", "nightly", "validation"])
+# validation: 48 clips of 30-40 s through the feasibility check (per-frame collision): minutes,
+# nightly; smoke and nightly run by default.
+@pytest.mark.parametrize(
+    "name", ["smoke", "nightly", pytest.param("validation", marks=pytest.mark.slow)]
+)
 def test_every_generated_dataset_passes_the_quality_check(name):
     clips = load_clip_set(name)
     assert len(clips) == get_spec(name).num_clips

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -40,15 +41,10 @@ def real_trim(source: real.RealSource) -> tuple[int, int | None]:
     return read_trim_points(real.real_motions_dir() / source.file)
 
 
-@pytest.fixture(scope="module")
-def built(shared_motions, tmp_path_factory) -> Path:
-    """``real`` built once, in a data directory of its own."""
-    home = tmp_path_factory.mktemp("real_home")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("QUADMIMIC_HOME", str(home))
-        patch.setenv(real.REAL_MOTIONS_ENV, str(shared_motions))
-        real.build_real()
-    return home
+@pytest.fixture
+def built(real_home) -> Path:
+    """``real`` built once per session, in a data directory of its own (read-only)."""
+    return real_home
 
 
 @pytest.fixture
@@ -103,7 +99,14 @@ def test_the_manifest_holds_each_clips_provenance(in_built, shared_motions):
     assert [c.name for c in load_clip_set(str(in_built))] == [s.name for s in real.SOURCES]
 
 
-def test_a_second_build_is_a_no_op_and_a_changed_clip_is_rebuilt(in_built, capsys):
+def test_a_second_build_is_a_no_op_and_a_changed_clip_is_rebuilt(
+    real_home, shared_motions, tmp_path, monkeypatch, capsys
+):
+    home = tmp_path / "home"
+    shutil.copytree(real_home, home)  # the session's build is shared: damage a copy
+    monkeypatch.setenv("QUADMIMIC_HOME", str(home))
+    monkeypatch.setenv(real.REAL_MOTIONS_ENV, str(shared_motions))
+    in_built = home / "motions" / "real"
     before = {p.name: p.stat().st_mtime_ns for p in in_built.glob("*.npz")}
     assert real.real_status() == "built"
     assert main(["motions", "build", "real"]) == 0

@@ -231,7 +231,9 @@ def test_bench_perf_env_prints_the_warp_figures_and_the_device(capsys):
     assert result["backend"] == "warp" and result["raw_engine"].startswith("mujoco_warp.step")
     assert "cpu" in result["device"] or "cuda" in result["device"]
     raw = result["raw_steps_per_s"]
-    assert raw > 0 and result["raw_engine_steps_per_s"] == pytest.approx(10 * raw, rel=1e-2)
+    # Both rates are printed to 0.1: a slow machine's raw 3.7 may be 3.75 (engine 37.5).
+    engine = pytest.approx(10 * raw, rel=1e-2, abs=10 * 0.05 + 0.05)
+    assert raw > 0 and result["raw_engine_steps_per_s"] == engine
     for n in ("1", "2"):
         row = result["num_envs"][n]
         # The device env's rate (the training path), the numpy task's beside it; no physics
