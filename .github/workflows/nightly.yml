@@ -8,7 +8,16 @@ jobs:
   nightly:
     runs-on: ubuntu-latest
     timeout-minutes: 120
+    # The PostgreSQL job queue's multi-process tests are nightly ones: a throwaway server.
+    services:
+      postgres:
+        image: postgres:16
+        env:
+          POSTGRES_HOST_AUTH_METHOD: trust
+        ports: ["5432:5432"]
+        options: --health-cmd pg_isready --health-interval 2s --health-retries 30
     env:
+      QUADMIMIC_TEST_POSTGRES: postgresql+psycopg://postgres@127.0.0.1:5432/postgres
       QUADMIMIC_HOME: ${{ github.workspace }}/.nightly_home
       PIP_DISABLE_PIP_VERSION_CHECK: "1"
       # The browser test's screenshot of the HTML report with a replay open.
