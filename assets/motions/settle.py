@@ -28,9 +28,13 @@ from functools import lru_cache
 import numpy as np
 
 from quadmimic.assets.motions.feasibility import collision_model, pose_contacts
-from quadmimic.assets.robot.a1 import JOINT_NAMES
-from quadmimic.assets.robot.mjcf import FLOOR, FOOT_GEOMS, robot_spec
-from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.mjcf import (
+    FLOOR,
+    FOOT_GEOMS,
+    add_floor_contact,
+    add_position_servos,
+    robot_spec,
+)
 from quadmimic.assets.validation import require_numbers
 
 
@@ -72,25 +76,14 @@ def servo_model(servos: ServoModel) -> tuple[object, object]:
     spec.option.timestep = servos.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
-    floor = spec.geom(FLOOR)
-    floor.friction = [servos.friction, 0.005, 0.0001]
-    floor.priority = 1
-    floor.solref = [servos.contact_timeconst, 1.0]
+    add_floor_contact(spec, servos.friction, servos.contact_timeconst)
     # Only the feet meet the floor: a calf that sinks through it reports how deep it would
     # go, where a collision would stop it at the surface and hide what lift it needs.
     feet = set(FOOT_GEOMS)
     for geom in spec.geoms:
         if geom.name != FLOOR and geom.name not in feet:
             geom.contype, geom.conaffinity = 0, 0
-    for name, effort in zip(JOINT_NAMES, load_robot().effort_limit, strict=True):
-        act = spec.add_actuator(name=name, target=name)
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        act.gainprm[0] = servos.kp
-        act.biasprm[:3] = [0.0, -servos.kp, -servos.kd]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-effort, effort]
+    add_position_servos(spec, servos.kp, servos.kd)
     model = spec.compile()
     return model, mujoco.MjData(model)
 

@@ -11,8 +11,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadmimic.assets.robot.a1 import JOINT_NAMES, TRUNK_LINK
-from quadmimic.assets.robot.mjcf import FLOOR, FOOT_GEOMS, robot_spec
-from quadmimic.assets.robot.model import load_robot
+from quadmimic.assets.robot.mjcf import (
+    FLOOR,
+    FOOT_GEOMS,
+    add_floor_contact,
+    add_position_servos,
+    robot_spec,
+)
 
 SENSOR_FLOOR_ALL = "contact_floor_robot"
 SENSOR_SELF = "contact_self"
@@ -62,7 +67,6 @@ def build_model(params: MujocoModelSpec):
     """
     import mujoco
 
-    robot = load_robot()
     spec = robot_spec()
     spec.option.timestep = params.timestep
     spec.option.integrator = INTEGRATORS[params.integrator]
@@ -70,19 +74,8 @@ def build_model(params: MujocoModelSpec):
     # silently reset to qpos0 inside mj_step.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
 
-    floor = spec.geom(FLOOR)
-    floor.friction = [params.friction, 0.005, 0.0001]
-    floor.priority = 1
-    floor.solref = [params.contact_timeconst, 1.0]
-    for name, effort in zip(JOINT_NAMES, robot.effort_limit, strict=True):
-        act = spec.add_actuator(name=name, target=name)
-        act.trntype = mujoco.mjtTrn.mjTRN_JOINT
-        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
-        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
-        act.gainprm[0] = params.kp
-        act.biasprm[:3] = [0.0, -params.kp, -params.kd]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-effort, effort]
+    add_floor_contact(spec, params.friction, params.contact_timeconst)
+    add_position_servos(spec, params.kp, params.kd)
 
     geom, subtree = mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_XBODY
     _add_contact_count(spec, SENSOR_FLOOR_ALL, (geom, FLOOR), (subtree, TRUNK_LINK))

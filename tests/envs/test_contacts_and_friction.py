@@ -18,6 +18,10 @@ LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
 KNEELING = np.tile([0.0, -1.0, -2.3], 4)
 # Front-left hip abducted past the bounds: its thigh hits the trunk (a self-contact).
 SELF_CONTACT = np.array([0.22, 0.19, -2.31, -0.77, 1.39, -0.39, 0.17, 1.2, -1.2, 0.7, 1.39, -2.39])
+# On Warp's CPU device the 100-step stand and the push-and-slide took 79 s and 60 s in a
+# loaded run (2026-12-20): they run nightly (the warp backend's own per-world friction sliding and
+# its replay beside MuJoCo run by default, tests/envs/backends/test_warp_backend.py).
+WARP_NIGHTLY = [pytest.param(b, marks=pytest.mark.slow) if b == "warp" else b for b in WITH_WARP]
 
 
 def _state(pos, quat, joints) -> SimState:
@@ -83,7 +87,7 @@ def test_self_contact_terminates(backend, motions):
     assert _first_step(backend, motions, state).terminated[0]
 
 
-@pytest.mark.parametrize("backend", WITH_WARP)
+@pytest.mark.parametrize("backend", WARP_NIGHTLY)
 def test_standing_on_the_feet_does_not_terminate(backend, motions):
     env = make("a1_imitation", motions, 1, backend=backend, seed=0)
     env.reset(clip_ids=[0], start_times=[0.0])
@@ -117,7 +121,7 @@ def _slide_after_push(backend, motions, friction: float, speed: float = 1.0) -> 
     return float(distance)
 
 
-@pytest.mark.parametrize("backend", WITH_WARP)
+@pytest.mark.parametrize("backend", WARP_NIGHTLY)
 def test_low_friction_slides_farther_under_the_same_push(backend, motions):
     low = _slide_after_push(backend, motions, 0.3)
     high = _slide_after_push(backend, motions, 1.5)

@@ -74,6 +74,10 @@ def _assert_metrics_once(run_dir) -> None:
     assert metrics["iteration"].tolist() == list(range(1, SMOKE_ITERATIONS + 1))
 
 
+# `bench run --workers 2` on SQLite is what `.ci/run` does with the smoke grid of every
+# experiment; two `bench worker` processes sharing one grid are tests/experiments/
+# test_data_dir_marker.py's, by default. This one runs nightly.
+@pytest.mark.slow
 def test_two_workers_complete_a_four_cell_grid(storage_url, tmp_path):
     out = _run_bench("run", *GRID, "--workers", "2", "--storage", storage_url, "--json")
     assert out.returncode == 0, out.stderr[-3000:]
