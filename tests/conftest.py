@@ -21,6 +21,30 @@ BACKENDS = engine_backends()
 WITH_WARP = BACKENDS + (["warp"] if available_backends()["warp"] else [])
 
 
+# The modules of a minute or more on one core (quiet machine, 2026-12-20: the learning run
+# 237 s, the real build and imports 92 s and 87 s, the worker and resume processes 54-70 s,
+# the browser 68 s), longest first. They run first: with `--dist loadscope` a long module
+# drawn last leaves one worker alone with it while the other idles (the learning run did, for
+# 4 of the suite's 18 min). Within each group the order stays pytest-randomly's shuffle.
+LONG_MODULES = (
+    "tests/agents/test_learning.py",
+    "tests/assets/motions/test_real.py",
+    "tests/assets/motions/test_retarget.py",
+    "tests/experiments/test_workers.py",
+    "tests/reports/test_html_browser.py",
+    "tests/experiments/test_data_dir_marker.py",
+    "tests/agents/test_resume.py",
+    "tests/benchmark/test_train_cli.py",
+    "tests/agents/test_checkpoint_resume.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Long modules first (a stable sort, so a random order stays random within groups)."""
+    rank = {path: i for i, path in enumerate(LONG_MODULES)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))
+
+
 @pytest.fixture(autouse=True)
 def _isolated_home(tmp_path_factory, monkeypatch):
     """Tests never touch the user's ~/.quadmimic."""

@@ -115,6 +115,36 @@ def _figures_rendered(page) -> None:
     assert sizes and all(done and width > 100 for done, width in sizes), sizes
 
 
+def _replay_loads(page, server, folder: Path, responses: list, began: float) -> float:
+    """Click the page's first replay button; wait until the viewer has read its recording.
+    Seconds from ``began`` to the recording's load."""
+    page.locator("button.replay").first.click()
+    frame_element = page.wait_for_selector("iframe.rerun-viewer", state="attached")
+    frame = frame_element.content_frame()
+    # The viewer's page sets window._handle once the wasm app has started.
+    frame.wait_for_function("window._handle !== undefined", timeout=START_S * 1000)
+    canvas = frame.locator("#the_canvas_id")
+    assert canvas.is_visible() and canvas.bounding_box()["width"] > 400
+    recording = folder / page.locator("button.replay").first.get_attribute("data-rrd")
+    # The viewer's state names the opened recording (our app id); it says "Waiting for
+    # data" until the .rrd has been read.
+    state = ""
+    deadline = time.perf_counter() + LOAD_S
+    while time.perf_counter() < deadline:
+        state = bytes(frame.evaluate("Array.from(window._handle.viewer_state())")).decode("latin-1")
+        if "recording_id=" in state and "Waiting for data" not in state:
+            break
+        time.sleep(1)
+    assert "app_id=quadmimic&recording_id=" in state, state[:300]
+    assert "Waiting for data" not in state
+    base = page_url(server).rsplit("/", 1)[0]
+    assert (200, f"{base}/{recording.relative_to(folder).as_posix()}") in responses
+    loaded = time.perf_counter() - began
+    time.sleep(3)  # a few frames of playback, so the screenshot shows the robot moving
+    frame_element.evaluate("e => e.scrollIntoView({block: 'center'})")
+    return loaded
+
+
 def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, tmp_path):
     server = make_server(report.parent, 0)
     threading.Thread(target=server.serve_forever, daemon=True).start()
@@ -135,35 +165,40 @@ def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, t
         first = table.locator("tbody tr").first.locator("td").nth(1).inner_text()
         assert header.get_attribute("aria-sort") == "descending" and first == "1.5"
 
-        page.locator("button.replay").first.click()
-        frame_element = page.wait_for_selector("iframe.rerun-viewer", state="attached")
-        frame = frame_element.content_frame()
-        # The viewer's page sets window._handle once the wasm app has started.
-        frame.wait_for_function("window._handle !== undefined", timeout=START_S * 1000)
-        started = time.perf_counter() - began
-        canvas = frame.locator("#the_canvas_id")
-        assert canvas.is_visible() and canvas.bounding_box()["width"] > 400
-        recording = report.parent / page.locator("button.replay").first.get_attribute("data-rrd")
-        # The viewer's state names the opened recording (our app id); it says "Waiting for
-        # data" until the .rrd has been read.
-        state = ""
-        deadline = time.perf_counter() + LOAD_S
-        while time.perf_counter() < deadline:
-            state = bytes(frame.evaluate("Array.from(window._handle.viewer_state())")).decode(
-                "latin-1"
-            )
-            if "recording_id=" in state and "Waiting for data" not in state:
-                break
-            time.sleep(1)
-        assert "app_id=quadmimic&recording_id=" in state, state[:300]
-        assert "Waiting for data" not in state
-        assert (200, f"{page_url(server).rsplit('/', 1)[0]}/replays/{recording.name}") in responses
-        loaded = time.perf_counter() - began
-        time.sleep(3)  # a few frames of playback, so the screenshot shows the robot moving
-        frame_element.evaluate("e => e.scrollIntoView({block: 'center'})")
+        recording = page.locator("button.replay").first.get_attribute("data-rrd")
+        assert recording.startswith("replays/")
+        loaded = _replay_loads(page, server, report.parent, responses, began)
         shot = _artifacts(tmp_path) / "report_replay.png"
         page.screenshot(path=str(shot), timeout=120_000)
-        print(f"viewer started {started:.0f} s, recording loaded {loaded:.0f} s; {shot}")
+        print(f"recording loaded {loaded:.0f} s; {shot}")
+        assert shot.stat().st_size > 20_000
+        assert problems == []
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+# `bench demo` (no training) at its cheapest: the paper policy, no real clip; the viewer's
+# start in software WebGL is most of its minute or two, as for the report page above.
+@pytest.mark.slow
+def test_the_demo_page_plays_its_recordings(browser, tmp_path, capsys):
+    from quadmimic.benchmark.cli import main
+
+    out = tmp_path / "demo"
+    assert main(["demo", "--policy", "paper", "--no-real", "-o", str(out), "--json"]) == 0
+    capsys.readouterr()
+    server = make_server(out, 0)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    problems: list[str] = []
+    responses: list[tuple[int, str]] = []
+    try:
+        page = _page(browser, problems, responses)
+        page.goto(page_url(server) + "?renderer=webgl")
+        assert page.locator("button.replay").count() >= 2
+        loaded = _replay_loads(page, server, out, responses, time.perf_counter())
+        shot = _artifacts(tmp_path) / "demo_replay.png"
+        page.screenshot(path=str(shot), timeout=120_000)
+        print(f"demo recording loaded {loaded:.0f} s; {shot}")
         assert shot.stat().st_size > 20_000
         assert problems == []
     finally:
