@@ -9,10 +9,12 @@ Runs where the system's ``chromium`` (or ``$QUADMIMIC_CHROMIUM``) and ``playwrig
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -115,6 +117,26 @@ def _figures_rendered(page) -> None:
     assert sizes and all(done and width > 100 for done, width in sizes), sizes
 
 
+@contextlib.contextmanager
+def _serving(folder: Path) -> Iterator[object]:
+    """``bench report serve``'s server on ``folder`` (a free port), in a thread."""
+    server = make_server(folder, 0)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        yield server
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+def _shot(page, tmp_path: Path, name: str) -> Path:
+    """A screenshot of ``page`` in the artifacts folder (a few frames into the playback)."""
+    shot = _artifacts(tmp_path) / name
+    page.screenshot(path=str(shot), timeout=120_000)
+    assert shot.stat().st_size > 20_000
+    return shot
+
+
 def _replay_loads(page, server, folder: Path, responses: list, began: float) -> float:
     """Click the page's first replay button; wait until the viewer has read its recording.
     Seconds from ``began`` to the recording's load."""
@@ -146,12 +168,10 @@ def _replay_loads(page, server, folder: Path, responses: list, began: float) -> 
 
 
 def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, tmp_path):
-    server = make_server(report.parent, 0)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
     problems: list[str] = []
     responses: list[tuple[int, str]] = []
     began = time.perf_counter()
-    try:
+    with _serving(report.parent) as server:
         page = _page(browser, problems, responses)
         page.goto(page_url(server) + "?renderer=webgl")
         _figures_rendered(page)
@@ -168,14 +188,9 @@ def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, t
         recording = page.locator("button.replay").first.get_attribute("data-rrd")
         assert recording.startswith("replays/")
         loaded = _replay_loads(page, server, report.parent, responses, began)
-        shot = _artifacts(tmp_path) / "report_replay.png"
-        page.screenshot(path=str(shot), timeout=120_000)
+        shot = _shot(page, tmp_path, "report_replay.png")
         print(f"recording loaded {loaded:.0f} s; {shot}")
-        assert shot.stat().st_size > 20_000
         assert problems == []
-    finally:
-        server.shutdown()
-        server.server_close()
 
 
 # `bench demo` (no training) at its cheapest: the paper policy, no real clip; the viewer's
@@ -187,23 +202,16 @@ def test_the_demo_page_plays_its_recordings(browser, tmp_path, capsys):
     out = tmp_path / "demo"
     assert main(["demo", "--policy", "paper", "--no-real", "-o", str(out), "--json"]) == 0
     capsys.readouterr()
-    server = make_server(out, 0)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
     problems: list[str] = []
     responses: list[tuple[int, str]] = []
-    try:
+    with _serving(out) as server:
         page = _page(browser, problems, responses)
         page.goto(page_url(server) + "?renderer=webgl")
         assert page.locator("button.replay").count() >= 2
         loaded = _replay_loads(page, server, out, responses, time.perf_counter())
-        shot = _artifacts(tmp_path) / "demo_replay.png"
-        page.screenshot(path=str(shot), timeout=120_000)
+        shot = _shot(page, tmp_path, "demo_replay.png")
         print(f"demo recording loaded {loaded:.0f} s; {shot}")
-        assert shot.stat().st_size > 20_000
         assert problems == []
-    finally:
-        server.shutdown()
-        server.server_close()
 
 
 def test_from_disk_the_page_renders_and_says_how_to_replay(report, browser):
