@@ -257,9 +257,9 @@ def test_no_planted_payload_runs_in_process(base, tmp_path, capsys):
 # read: both outcomes of each command) and the other four nightly (two CLI processes each).
 _NIGHTLY = pytest.mark.slow
 CLI_CASES = [
-    pytest.param("data[policy_class]", marks=_NIGHTLY),  # serialised by SB3: never decoded
+    "data[policy_class]",  # an item SB3 writes serialised: never decoded
     "data[verbose]",  # a serialised item where SB3 writes plain JSON: refused
-    "member[policy.pth]=torch.save",
+    pytest.param("member[policy.pth]=torch.save", marks=_NIGHTLY),
     pytest.param("member[+payload.pkl]", marks=_NIGHTLY),
     pytest.param("obs_norm[mean]=object array", marks=_NIGHTLY),
     pytest.param("state[torch_rng]=base64", marks=_NIGHTLY),
