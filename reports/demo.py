@@ -26,7 +26,6 @@ from quadmimic.agents.run_dir import RunDirectory
 from quadmimic.agents.zoo import working_copy
 from quadmimic.assets.motions import datasets, real
 from quadmimic.assets.motions.clip import MotionClip, load_clip, save_clip
-from quadmimic.assets.motions.importers import import_motion
 from quadmimic.assets.policies import zoo_dir
 from quadmimic.assets.storage import data_home, write_atomic
 from quadmimic.reports.html import build_html
@@ -70,14 +69,7 @@ def real_clip(name: str) -> MotionClip:
     source = next((s for s in real.SOURCES if s.name == name), None)
     if source is None:
         raise ValueError(f"no real clip {name!r}")
-    return import_motion(
-        root / source.file,
-        source.fmt,
-        motion_type=source.motion_type,
-        name=source.name,
-        duration=real.LOOP_SECONDS if source.loop else None,
-        trim=source.trim,
-    )
+    return real.import_source(root, source)
 
 
 def write_clips(folder: Path, include_real: bool = True) -> tuple[list[Path], str | None]:

@@ -246,11 +246,12 @@ def build_real(force: bool = False) -> Path:
     return out
 
 
-def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
-    """Import one source into ``path``; its manifest entry."""
+def import_source(root: Path, source: RealSource):
+    """``source`` (its file under ``root``) imported onto the A1 with the dataset's settings:
+    its type, name, trim and looped length; the ``MotionClip``."""
     from quadmimic.assets.motions.importers import import_motion
 
-    clip = import_motion(
+    return import_motion(
         root / source.file,
         source.fmt,
         motion_type=source.motion_type,
@@ -258,6 +259,11 @@ def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
         duration=LOOP_SECONDS if source.loop else None,
         trim=source.trim,
     )
+
+
+def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
+    """Import one source into ``path``; its manifest entry."""
+    clip = import_source(root, source)
     save_clip(clip, path)
     return {
         "file": path.name,
