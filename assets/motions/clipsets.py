@@ -2,7 +2,9 @@
 
 A clip set is
 
-- a built-in set: ``trot``, ``stand``, ``stand_trot`` (made from the robot model, no build);
+- a built-in set: ``trot``, ``stand``, ``stand_trot`` (made from the robot model, no build;
+  10 s clips), or one of them with a length: ``stand_trot_2s`` (clips of 2 s, for the tiny
+  runs of tests and CLI smoke checks: their evaluations cost a fifth);
 - a dataset name (:data:`~quadmimic.assets.motions.datasets.DATASETS`, or ``real``: the real
   motion files, :mod:`~quadmimic.assets.motions.real`; built on first use);
 - a directory of ``.npz`` clips (in its manifest's order, if it has one) or one clip file;
@@ -29,11 +31,35 @@ from quadmimic.assets.motions.builtin import stand_clip, trot_clip
 from quadmimic.assets.motions.clip import ClipFormatError, MotionClip, load_clip
 
 # Small sets that need no dataset build: the trot benchmark and tests use them.
-BUILTIN_SETS: dict[str, Callable[[], list[MotionClip]]] = {
-    "trot": lambda: [trot_clip()],
-    "stand": lambda: [stand_clip()],
-    "stand_trot": lambda: [stand_clip(), trot_clip()],
+BUILTIN_SETS: dict[str, Callable[..., list[MotionClip]]] = {
+    "trot": lambda seconds=10.0: [trot_clip(duration=seconds)],
+    "stand": lambda seconds=10.0: [stand_clip(duration=seconds)],
+    "stand_trot": lambda seconds=10.0: [stand_clip(duration=seconds), trot_clip(duration=seconds)],
 }
+"""Built-in sets by name: each takes the clips' length in seconds (10 by default)."""
+
+
+BUILTIN_SECONDS = (0.5, 60.0)
+"""The lengths a built-in set takes after ``_`` (``trot_2s``): at least a few control steps,
+at most what a generated clip spans."""
+
+
+def builtin_set(spec: str) -> list[MotionClip] | None:
+    """The clips of built-in set ``spec`` (``stand_trot``, ``trot_2s``, ...); None if ``spec``
+    names no built-in set."""
+    if spec in BUILTIN_SETS:
+        return BUILTIN_SETS[spec]()
+    base, sep, length = spec.rpartition("_")
+    if not sep or base not in BUILTIN_SETS or not length.endswith("s"):
+        return None
+    try:
+        seconds = float(length[:-1])
+    except ValueError:
+        return None
+    low, high = BUILTIN_SECONDS
+    if not low <= seconds <= high:
+        raise ValueError(f"clip set {spec!r}: a built-in set's length is {low} to {high} s")
+    return BUILTIN_SETS[base](seconds)
 
 
 MAX_WEIGHT = 1000
@@ -78,8 +104,9 @@ def load_clip_set(spec: str, build: bool = True) -> list[MotionClip]:
             types = sorted({c.motion_type for c in clips})
             raise ValueError(f"no clip of {base!r} matches {selector!r} (types: {types})")
         return chosen
-    if spec in BUILTIN_SETS:
-        return BUILTIN_SETS[spec]()
+    builtin = builtin_set(spec)
+    if builtin is not None:
+        return builtin
     from quadmimic.assets.motions import datasets
 
     return require_unique_names(

@@ -10,9 +10,11 @@ import pandas as pd
 from quadmimic.agents.config import TrainConfig, train_config
 
 # Two checkpoints (iterations 2 and 4), AMS evaluations at both, observation normalisation
-# and the adaptive-KL rate on (the defaults): every kind of state a resume restores.
+# and the adaptive-KL rate on (the defaults): every kind of state a resume restores. The
+# built-in clips at 2 s, not 10: each evaluation then costs a fifth, and it is most of a
+# tiny run.
 TINY = {
-    "clips": "stand_trot",
+    "clips": "stand_trot_2s",
     "num_envs": 4,
     "iterations": 4,
     "checkpoint_every": 2,

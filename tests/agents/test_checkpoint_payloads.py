@@ -40,7 +40,7 @@ from tests.agents.checkpoint_helpers import copy_run, tiny_config, training_env
 
 # Two iterations, a checkpoint after each: the payload goes into the latest (iteration 2).
 # One clip, so that each command-line case's evaluation is short.
-CONFIG = {"iterations": 2, "checkpoint_every": 1, "clips": "trot"}
+CONFIG = {"iterations": 2, "checkpoint_every": 1, "clips": "trot_2s"}
 LATEST = "iter_000002"
 
 

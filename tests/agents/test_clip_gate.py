@@ -92,7 +92,7 @@ def test_bench_train_refuses_in_one_line_and_has_the_flag(
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     run = tmp_path_factory.mktemp("obs_norm") / "run"
-    config = tiny_config(clips="trot", iterations=2, checkpoint_every=2)
+    config = tiny_config(clips="trot_2s", iterations=2, checkpoint_every=2)
     trainer.train(config, run, progress=False, final_evaluation=False)
     return RunDirectory(run)
 

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 SMALL = {
-    "clips": "trot",
+    "clips": "trot_2s",
     "num_envs": 8,
     "iterations": 14,
     "checkpoint_every": 3,

@@ -12,7 +12,7 @@ from quadmimic.benchmark.cli import main
 
 TINY = [
     "--clips",
-    "stand_trot",
+    "stand_trot_2s",
     "-o",
     "num_envs=4",
     "-o",
@@ -50,7 +50,7 @@ def test_eval_at_another_friction_prints_per_type_json(trained, capsys):
     assert main(["eval", str(trained), "--friction", "0.3", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert {r["motion_type"] for r in rows} == {"stand", "trot", "all"}
-    assert (trained / "eval" / "stand_trot-mujoco-mu0.3-iter3.csv").exists()
+    assert (trained / "eval" / "stand_trot_2s-mujoco-mu0.3-iter3.csv").exists()
 
 
 def test_user_errors_exit_2_with_one_line(trained, tmp_path, capsys):
@@ -79,7 +79,7 @@ def test_perf_learn_json_has_the_documented_keys(tmp_path, capsys):
             "--nightly-minutes",
             "0.01",
             "--nightly-clips",
-            "stand_trot",
+            "stand_trot_2s",
             "--out",
             str(tmp_path),
         ]

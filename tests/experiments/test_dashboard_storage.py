@@ -6,16 +6,18 @@ values, params and user attributes, which it sends to the browser as JSON."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import optuna
 from optuna.trial import TrialState
 
-from quadmimic.experiments.grid import KEY_ATTR, SUMMARY_ATTR, RunRequest, run
+from quadmimic.experiments.grid import KEY_ATTR, SUMMARY_ATTR
 
 
-def test_the_registry_reads_as_optuna_dashboard_reads_it(tmp_path, monkeypatch):
-    monkeypatch.setenv("QUADMIMIC_HOME", str(tmp_path))
-    run(RunRequest("friction_sweep", "smoke"))
+def test_the_registry_reads_as_optuna_dashboard_reads_it(smoke_home, tmp_path):
+    # The session's friction_sweep smoke grid (tests/conftest.py), its registry copied: the
+    # dashboard's storage may write (schema checks), and the session's is read-only.
+    shutil.copy(smoke_home / "registry.db", tmp_path / "registry.db")
     # The dashboard's command line: optuna-dashboard sqlite:///$QUADMIMIC_HOME/registry.db
     storage = optuna.storages.RDBStorage(f"sqlite:///{tmp_path / 'registry.db'}")
     name = "quadmimic/friction_sweep/smoke/seeds1/mujoco"

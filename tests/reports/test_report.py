@@ -11,7 +11,7 @@ from quadmimic.benchmark.cli import main
 from quadmimic.experiments.grid import RunRequest, run
 from quadmimic.reports.report import build_report
 from quadmimic.reports.rerun_rollout import write_recordings
-from tests.reports.conftest import SMOKE_RESULT
+from tests.conftest import SMOKE_RESULT
 
 
 @pytest.fixture(scope="module")

@@ -19,6 +19,20 @@ def test_builtin_sets_and_selection_by_type_or_name():
     assert [c.motion_type for c in chosen] == ["stand", "trot"]
 
 
+def test_builtin_sets_take_a_length_in_seconds():
+    short = load_clip_set("stand_trot_2s")
+    assert [c.name for c in short] == ["stand", "trot_0.5mps"]
+    assert [c.duration for c in short] == [2.0, 2.0] and short[0].num_frames == 121
+    # The same trot, cut short: its first 2 s are the 10 s clip's first 2 s.
+    (trot,) = load_clip_set("trot")
+    (trot_short,) = load_clip_set("trot_1.5s")
+    np.testing.assert_allclose(trot_short.joint_pos, trot.joint_pos[: trot_short.num_frames])
+    assert [c.duration for c in load_clip_set("stand_trot_2s:trot*2")] == [2.0]
+    for spec in ("trot_0s", "trot_100s", "trot_nans", "trot_-1s"):
+        with pytest.raises(ValueError, match=r"a built-in set's length is 0\.5 to 60\.0 s"):
+            load_clip_set(spec)
+
+
 def test_a_selection_that_matches_nothing_names_the_types():
     with pytest.raises(ValueError, match=r"types: \['stand', 'trot'\]"):
         load_clip_set("stand_trot:gallop")

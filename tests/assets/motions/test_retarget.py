@@ -32,6 +32,7 @@ LAIKAGO = ("dog_pace", "dog_trot", "dog_spin", "hopturn")
 SOURCES = [("dog-keypoints", name) for name in DOG] + [
     ("motion-imitation", name) for name in LAIKAGO
 ]
+SLOW = pytest.mark.slow
 
 
 def _path(shared: Path, fmt: str, name: str) -> Path:
@@ -40,42 +41,54 @@ def _path(shared: Path, fmt: str, name: str) -> Path:
     return shared / "laikago_clips" / f"{name}.txt"
 
 
-@pytest.fixture(scope="module")
-def imported(shared_motions) -> dict:
-    """Every shared file, imported once: (format, name) -> clip."""
-    out = {}
-    for fmt, name in SOURCES:
+# One file of each format runs by default (the real build of tests/conftest.py's
+# ``real_home`` imports all 15 real files, these among them, with the dataset's settings);
+# the other eight with the importer's defaults are nightly: about 6 s each.
+QUICK = {("dog-keypoints", "dog_walk00"), ("motion-imitation", "hopturn")}
+SOURCE_PARAMS = [
+    pytest.param(fmt, name, id=f"{fmt}/{name}", marks=() if (fmt, name) in QUICK else [SLOW])
+    for fmt, name in SOURCES
+]
+_IMPORTED: dict[tuple[str, str], object] = {}
+
+
+def _imported(shared: Path, fmt: str, name: str):
+    """The shared file imported with the importer's defaults, once per test process."""
+    if (fmt, name) not in _IMPORTED:
         robot = "laikago" if fmt == "motion-imitation" else None
-        out[fmt, name] = import_motion(_path(shared_motions, fmt, name), fmt, robot=robot)
-    return out
+        _IMPORTED[fmt, name] = import_motion(_path(shared, fmt, name), fmt, robot=robot)
+    return _IMPORTED[fmt, name]
 
 
-def test_every_shared_clip_imports_and_passes_the_quality_checks(imported):
-    results = [check_clip(clip) for clip in imported.values()]
+@pytest.mark.parametrize(("fmt", "name"), SOURCE_PARAMS)
+def test_every_shared_clip_imports_and_passes_the_quality_checks(shared_motions, fmt, name):
+    clip = _imported(shared_motions, fmt, name)
+    result = check_clip(clip)
     # dog_turn00's feet still meet in a few frames of the turn (both planted, or both just
     # lifting: a self-collision the retargeter does not undo yet); everything else passes,
     # and every clip clears the floor under sag.
-    assert all(r.passed for r in results if r.name != "dog_turn00"), quality_table(results)
-    assert all(not r.kinematic_failures and r.sag_clearance >= 0 for r in results)
-    for (fmt, name), clip in imported.items():
-        assert clip.name == name and clip.motion_type == "imported" and clip.fps == 60.0
-        assert clip.info["source_format"] == fmt
-        # Canonical start: at the origin, heading +x.
-        np.testing.assert_allclose(clip.root_pos[0, :2], 0.0, atol=0.02)
-        heading = forward_kinematics(
-            load_robot(), clip.root_pos[:1], clip.root_quat[:1], clip.joint_pos[:1]
-        ).base_rot[0, :2, 0]
-        assert heading[0] > 0.95 * np.linalg.norm(heading)
+    assert result.passed or name == "dog_turn00", quality_table([result])
+    assert not result.kinematic_failures and result.sag_clearance >= 0
+    assert clip.name == name and clip.motion_type == "imported" and clip.fps == 60.0
+    assert clip.info["source_format"] == fmt
+    # Canonical start: at the origin, heading +x.
+    np.testing.assert_allclose(clip.root_pos[0, :2], 0.0, atol=0.02)
+    heading = forward_kinematics(
+        load_robot(), clip.root_pos[:1], clip.root_quat[:1], clip.joint_pos[:1]
+    ).base_rot[0, :2, 0]
+    assert heading[0] > 0.95 * np.linalg.norm(heading)
 
 
-def test_clip_lengths_follow_the_source(imported, shared_motions):
+def test_clip_lengths_follow_the_source(shared_motions):
     # The dog captures are 60 Hz already; hopturn is 24 Hz and is resampled to 60 Hz.
     rows = (shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt").read_text()
-    assert imported["dog-keypoints", "dog_walk00"].num_frames == len(rows.splitlines())
+    walk = _imported(shared_motions, "dog-keypoints", "dog_walk00")
+    assert walk.num_frames == len(rows.splitlines())
     frames = len(
         json.loads((shared_motions / "laikago_clips" / "hopturn.txt").read_text())["Frames"]
     )
-    assert imported["motion-imitation", "hopturn"].num_frames == (frames - 1) * 60 // 24 + 1
+    hopturn = _imported(shared_motions, "motion-imitation", "hopturn")
+    assert hopturn.num_frames == (frames - 1) * 60 // 24 + 1
 
 
 def test_trimmed_sessions_pass_too(shared_motions):
