@@ -110,7 +110,7 @@ def test_the_exported_file_reproduces_the_checkpoint_evaluation(exported, backen
         from_checkpoint.drop(columns=ERROR_COLUMNS),
         check_exact=True,
     )
-    # The matrix products round differently in the last bit; 10 s of rollout carry that
+    # The matrix products round differently in the last bit; the rollouts carry that
     # into the ninth decimal of the errors, not further.
     pd.testing.assert_frame_equal(from_onnx.per_clip, from_checkpoint, rtol=1e-6, atol=1e-7)
 

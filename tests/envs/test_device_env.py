@@ -10,11 +10,13 @@ On this machine the device is Warp's CPU device (torch CPU tensors): correctness
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco_warp")
+if importlib.util.find_spec("mujoco_warp") is None:  # looked up, not imported: collection
+    pytest.skip("mujoco_warp is not installed (the gpu extra)", allow_module_level=True)
 torch = pytest.importorskip("torch")
 
 from quadmimic.envs import make  # noqa: E402

@@ -7,10 +7,13 @@ device, where it is slow: correctness only.
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco_warp")
+if importlib.util.find_spec("mujoco_warp") is None:  # looked up, not imported: collection
+    pytest.skip("mujoco_warp is not installed (the gpu extra)", allow_module_level=True)
 
 from quadmimic.assets.motions.builtin import trot_clip
 from quadmimic.assets.robot.a1 import NOMINAL_POSE
