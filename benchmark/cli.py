@@ -165,17 +165,33 @@ def verbosity_of(args: argparse.Namespace) -> int:
 @contextlib.contextmanager
 def _loudness(level: int):
     """The verbosity in ``$QUADMIMIC_VERBOSITY`` (read where the output is made, and inherited
-    by worker processes) and the warnings filter, for one command; both restored after it."""
+    by worker processes) and the warnings filter, for one command; both restored after it.
+    A filter that a module sets when the command first imports it (the job queue's, for
+    optuna's experimental heartbeats) is kept, as a module imported before the command keeps
+    it: else a second command in the same process (``main`` called again) would show them."""
     previous = os.environ.get(VERBOSITY_ENV)
     os.environ[VERBOSITY_ENV] = str(level)
+    imported: list[tuple] = []
     try:
         with warnings.catch_warnings():
             if level < 0:
                 warnings.simplefilter("ignore")
             elif level > 0:
                 warnings.simplefilter("always")
-            yield
+            ours = list(warnings.filters)
+            try:
+                yield
+            finally:
+                imported = [f for f in warnings.filters if f not in ours]
     finally:
+        for action, message, category, module, lineno in reversed(imported):
+            warnings.filterwarnings(
+                action,
+                message.pattern if message is not None else "",
+                category,
+                module.pattern if module is not None else "",
+                lineno,
+            )
         if previous is None:
             os.environ.pop(VERBOSITY_ENV, None)
         else:

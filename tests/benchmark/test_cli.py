@@ -1,25 +1,21 @@
-"""CLI smoke runs at tiny budgets, through the installed console script."""
+"""CLI smoke runs at tiny budgets, in the test process as a subprocess would see them
+(:func:`tests.bench_in_process.run_bench`; the installed console script itself runs in
+tests/benchmark/test_motions_cli.py)."""
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
-import sys
+import warnings
 from pathlib import Path
 
 import pytest
 
-from quadmimic.benchmark.cli import main
+from quadmimic.benchmark.cli import _loudness, main
+from tests.bench_in_process import run_bench
 
 
-def _bench(*args: str, home) -> subprocess.CompletedProcess:
-    exe = shutil.which("bench") or f"{sys.executable} -m quadmimic.benchmark.cli"
-    env = {**os.environ, "QUADMIMIC_HOME": str(home)}
-    return subprocess.run(
-        [*exe.split(), *args], capture_output=True, text=True, env=env, timeout=300, check=False
-    )
+def _bench(*args: str, home):
+    return run_bench(*args, home=home, timeout_s=300)
 
 
 def test_info_json_names_versions_backends_and_data_home(tmp_path):
@@ -62,3 +58,22 @@ def test_bad_override_is_a_clear_error(capsys):
     code = main(["perf", "env", "-o", "sim.fricton=0.3", "--seconds", "0.05", "--repeats", "1"])
     assert code == 2
     assert "did you mean sim.friction" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("level", [-1, 0, 1])
+def test_a_filter_set_by_an_import_during_a_command_outlives_it(level):
+    # The job queue's module sets one when a command first imports it: a second command in
+    # the same process must not show what the first hid. The command's own filter goes.
+    with warnings.catch_warnings():
+        before = list(warnings.filters)
+        with _loudness(level):
+            warnings.filterwarnings("ignore", message="set on import", category=UserWarning)
+        assert warnings.filters[1:] == before
+        action, message, category, module, lineno = warnings.filters[0]
+        assert (action, message.pattern, category, module, lineno) == (
+            "ignore",
+            "set on import",
+            UserWarning,
+            None,
+            0,
+        )

@@ -1,14 +1,15 @@
 """Hostile inputs: each is one line ``bench: error: …`` naming the file or option, exit status
 2, and no traceback; ``bench --debug`` shows the traceback. Every case runs the command line
-in a subprocess with a timeout, so a hang fails the test instead of stalling the suite."""
+in the test process (:func:`tests.bench_in_process.run_bench`: a subprocess's start-up, torch
+and MuJoCo imported again, cost seconds where most of these commands fail in well under one),
+with its output captured at the file descriptors as a subprocess's would be, and with a
+timeout, so a hang fails the test instead of stalling the suite."""
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -16,21 +17,14 @@ import pytest
 
 from quadmimic.assets.motions.builtin import trot_clip
 from quadmimic.assets.motions.clip import save_clip
+from tests.bench_in_process import run_bench
 from tests.benchmark.test_train_cli import TINY
 
 TIMEOUT_S = 240
 
 
 def _bench(*args: str, home: Path | str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "QUADMIMIC_HOME": str(home)}
-    return subprocess.run(
-        [sys.executable, "-m", "quadmimic.benchmark.cli", *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=TIMEOUT_S,
-        check=False,
-    )
+    return run_bench(*args, home=home, timeout_s=TIMEOUT_S)
 
 
 def assert_one_line_error(out: subprocess.CompletedProcess, *names: str) -> str:
