@@ -123,7 +123,7 @@ def _captured(out, err) -> Iterator[None]:
     """
     saved_streams = sys.stdout, sys.stderr
     saved_fds: list[tuple[int, int]] = []
-    for stream in saved_streams:
+    for stream in (*saved_streams, sys.__stdout__, sys.__stderr__):
         with contextlib.suppress(Exception):
             stream.flush()
     _flush_c_stdio()
@@ -131,11 +131,11 @@ def _captured(out, err) -> Iterator[None]:
         for fd, file in ((1, out), (2, err)):
             saved_fds.append((fd, os.dup(fd)))
             os.dup2(file.fileno(), fd)
-        sys.stdout = _fd_stream(1, line_buffering=False)
-        sys.stderr = _fd_stream(2, line_buffering=True)
+        sys.stdout, sys.stderr = _fd_stream(1), _fd_stream(2)
         yield
     finally:
-        for stream in (sys.stdout, sys.stderr):
+        # sys.__stderr__ too: what writes there (faulthandler, a library) went to fd 2 as well.
+        for stream in (sys.stdout, sys.stderr, sys.__stdout__, sys.__stderr__):
             with contextlib.suppress(Exception):
                 stream.flush()
         _flush_c_stdio()
@@ -145,13 +145,12 @@ def _captured(out, err) -> Iterator[None]:
             os.close(copy)
 
 
-def _fd_stream(fd: int, line_buffering: bool) -> io.TextIOWrapper:
-    raw = io.FileIO(fd, "w", closefd=False)
+def _fd_stream(fd: int) -> io.TextIOWrapper:
+    """Unbuffered text on ``fd``, with the error handling of Python's own stdout and stderr."""
     return io.TextIOWrapper(
-        raw,
+        io.FileIO(fd, "w", closefd=False),
         encoding="utf-8",
         errors="backslashreplace" if fd == 2 else "strict",
-        line_buffering=line_buffering,
         write_through=True,
     )
 
