@@ -22,22 +22,33 @@ BACKENDS = engine_backends()
 WITH_WARP = BACKENDS + (["warp"] if available_backends()["warp"] else [])
 
 
-# The modules of a minute or more on one core (quiet machine, 2026-12-20: the learning run
-# 237 s, the real build and imports 92 s and 87 s, the worker and resume processes 54-70 s,
-# the browser 68 s), longest first. They run first: with `--dist loadscope` a long module
-# drawn last leaves one worker alone with it while the other idles (the learning run did, for
-# 4 of the suite's 18 min). Within each group the order stays pytest-randomly's shuffle.
+# The modules of half a minute or more on one worker (quiet machine, 2026-12-20, `-n 2`): the
+# learning run 188 s, the real build 99 s, the worker and resume processes 50-90 s, the
+# browser 70 s, then 35-50 s each. They run first, longest first: a long module drawn last
+# leaves one worker alone with it while the other idles (the learning run did, for 3 of the
+# suite's 12 min). Within each group the order stays pytest-randomly's shuffle.
 LONG_MODULES = (
     "tests/agents/test_learning.py",
     "tests/assets/motions/test_real.py",
-    "tests/assets/motions/test_retarget.py",
     "tests/experiments/test_workers.py",
     "tests/reports/test_html_browser.py",
     "tests/experiments/test_data_dir_marker.py",
+    "tests/agents/test_checkpoint_resume.py",
     "tests/agents/test_resume.py",
     "tests/benchmark/test_train_cli.py",
-    "tests/agents/test_checkpoint_resume.py",
+    "tests/envs/backends/test_warp_backend.py",
+    "tests/assets/motions/test_retarget.py",
+    "tests/experiments/test_sweep.py",
+    "tests/agents/test_checkpoint_payloads.py",
+    "tests/experiments/test_registry_concurrency.py",
 )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    # pytest-xdist's `--dist loadscope` hands out modules by their number of tests, most first,
+    # unless told not to: the order below (long modules first) is what it should follow.
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:

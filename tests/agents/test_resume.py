@@ -13,6 +13,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests.bench_in_process import run_bench
+
 SMALL = {
     "clips": "trot_2s",
     "num_envs": 8,
@@ -63,7 +65,8 @@ def test_kill_then_resume_has_every_iteration_once(tmp_path):
     run, before, resumed_from = _train_then_kill(tmp_path, SMALL, checkpoint=6)
     metrics = run / "metrics.csv"
 
-    done = subprocess.run(_bench("train", "--resume", str(run)), capture_output=True, text=True)
+    # The resume needs no process of its own (the kill did): it runs in the test process.
+    done = run_bench("train", "--resume", str(run), home=os.environ["QUADMIMIC_HOME"])
     assert done.returncode == 0, done.stderr
     after = pd.read_csv(metrics)
     assert after["iteration"].tolist() == list(range(1, SMALL["iterations"] + 1))
@@ -107,8 +110,6 @@ def test_a_killed_device_run_resumes_with_every_iteration_once(tmp_path):
 
 
 def test_resume_refuses_a_non_run(tmp_path):
-    done = subprocess.run(
-        _bench("train", "--resume", str(tmp_path)), capture_output=True, text=True
-    )
+    done = run_bench("train", "--resume", str(tmp_path), home=tmp_path / "home")
     assert done.returncode == 2
     assert "no run" in done.stderr

@@ -20,6 +20,7 @@ from optuna.trial import TrialState
 from quadmimic.assets.storage import DATA_DIR_ID, DataDirError, data_dir_id
 from quadmimic.experiments.grid import HOST_ATTR, KEY_ATTR, SUMMARY_ATTR, grid_name
 from quadmimic.experiments.queue import bind_data_dir, open_storage
+from tests.bench_in_process import run_bench
 from tests.experiments.test_workers import _postgres_url
 
 GRID = ["obs_window", "--preset", "smoke", "--seeds", "1", "--heartbeat", "1"]
@@ -46,14 +47,10 @@ def _env(home: Path) -> dict[str, str]:
 
 
 def _run(*args: str, home: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        _bench(*args),
-        capture_output=True,
-        text=True,
-        env=_env(home),
-        timeout=TIMEOUT_S,
-        check=False,
-    )
+    """``bench ARGS`` on data directory ``home``, in the test process (registering, listing,
+    a refusal: nothing the check needs a process of its own for; the two workers sharing the
+    grid are processes)."""
+    return run_bench(*args, home=home, timeout_s=TIMEOUT_S)
 
 
 def _study(url: str) -> optuna.Study:

@@ -24,6 +24,8 @@ from quadmimic.experiments.grid import KEY_ATTR, RunRequest, grid_name, prepare
 from quadmimic.experiments.queue import open_storage
 
 GRID = ["obs_window", "--preset", "smoke", "--seeds", "2", "--heartbeat", "1"]
+# The killed worker's grid: one seed, two cells (the victim's and one more), each trained once.
+KILLED_GRID = ["obs_window", "--preset", "smoke", "--seeds", "1", "--heartbeat", "1"]
 SMOKE_ITERATIONS = 4
 
 
@@ -58,15 +60,15 @@ def _run_bench(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(_bench(*args), capture_output=True, text=True, timeout=600)
 
 
-def _study(url: str) -> optuna.Study:
-    name = grid_name("obs_window", "smoke", 2, "mujoco")
+def _study(url: str, seeds: int = 2) -> optuna.Study:
+    name = grid_name("obs_window", "smoke", seeds, "mujoco")
     return optuna.load_study(study_name=name, storage=open_storage(url, heartbeat_s=1))
 
 
-def _assert_each_cell_done_once(study: optuna.Study) -> None:
+def _assert_each_cell_done_once(study: optuna.Study, cells: int = 4) -> None:
     complete = [t for t in study.trials if t.state == TrialState.COMPLETE]
     keys = Counter(t.user_attrs[KEY_ATTR] for t in complete)
-    assert len(keys) == 4 and set(keys.values()) == {1}, keys
+    assert len(keys) == cells and set(keys.values()) == {1}, keys
 
 
 def _assert_metrics_once(run_dir) -> None:
@@ -92,14 +94,14 @@ def test_two_workers_complete_a_four_cell_grid(storage_url, tmp_path):
 
 
 def test_a_killed_workers_cell_is_finished_by_another(storage_url):
-    request = RunRequest("obs_window", "smoke", seeds=2, storage=storage_url, heartbeat_s=1)
+    request = RunRequest("obs_window", "smoke", seeds=1, storage=storage_url, heartbeat_s=1)
     prepare(request)  # the grid exists before any worker starts (SQLite schema race)
     first = subprocess.Popen(
-        _bench("worker", *GRID, "--storage", storage_url),
+        _bench("worker", *KILLED_GRID, "--storage", storage_url),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    study = _study(storage_url)
+    study = _study(storage_url, seeds=1)
     runs = __import__("pathlib").Path(os.environ["QUADMIMIC_HOME"]) / "runs"
     victim = None
     deadline = time.time() + 300
@@ -113,10 +115,10 @@ def test_a_killed_workers_cell_is_finished_by_another(storage_url):
     os.kill(first.pid, signal.SIGKILL)
     first.wait()
 
-    second = _run_bench("worker", *GRID, "--storage", storage_url)
+    second = _run_bench("worker", *KILLED_GRID, "--storage", storage_url)
     assert second.returncode == 0, second.stderr[-3000:]
-    study = _study(storage_url)
-    _assert_each_cell_done_once(study)
+    study = _study(storage_url, seeds=1)
+    _assert_each_cell_done_once(study, cells=2)
     states = {t.number: t.state for t in study.trials}
     assert states[victim.number] == TrialState.FAIL  # marked stale, then retried
     retried = [
