@@ -108,19 +108,33 @@ def shared_motions() -> Path:
     return path
 
 
+REAL_CACHE_ENV = "QUADMIMIC_TEST_REAL_CACHE"
+"""A data directory for the tests' ``real`` build, kept between runs (``.ci/run`` names its
+own, whose smoke step then finds the dataset built)."""
+
+
 @pytest.fixture(scope="session")
 def real_home(build_once, shared_motions) -> Path:
     """A data directory with the ``real`` dataset built from ``shared_motions``, once per
-    session (its 15 imports are minutes). Read-only: copy it to change it."""
+    session (its 15 imports are minutes). Read-only: copy it to change it.
+
+    With ``$QUADMIMIC_TEST_REAL_CACHE`` set, the build goes into that data directory and a
+    build already there is reused while its sources and the importer's version are those of
+    this checkout (``build_real`` checks both, as it does for any data directory)."""
     from quadmimic.assets.motions import real
 
-    def build(home: Path) -> None:
+    cache = os.environ.get(REAL_CACHE_ENV)
+
+    def build_into(home: Path) -> None:
         with pytest.MonkeyPatch.context() as patch:
             patch.setenv("QUADMIMIC_HOME", str(home))
             patch.setenv(real.REAL_MOTIONS_ENV, str(shared_motions))
             real.build_real()
 
-    return build_once("real_home", build)
+    if cache:
+        build_once("real_home_cached", lambda _: build_into(Path(cache)))
+        return Path(cache)
+    return build_once("real_home", build_into)
 
 
 SMOKE_RESULT = "smoke_home.result.json"

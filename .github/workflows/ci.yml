@@ -37,7 +37,7 @@ jobs:
         run: echo "QUADMIMIC_CHROMIUM=$(command -v google-chrome || command -v chromium)" >> "$GITHUB_ENV"
       # README's test command, character for character (tests/test_docs.py checks it is).
       - name: README's test command
-        run: python3 -m venv .venv && . .venv/bin/activate && pip install -q --no-compile "torch==2.13.0" -e ".[dev,browser,gpu]" && ruff check . && pytest -m "not slow" -n auto --dist loadscope
+        run: python3 -m venv .venv && . .venv/bin/activate && pip install -q --no-compile "torch==2.13.0" -e ".[dev,browser]" && ruff check . && pytest -m "not slow" -n auto --dist loadscope
       - name: documentation site
         run: . .venv/bin/activate && pip install -q -e ".[docs]" && NO_MKDOCS_2_WARNING=1 mkdocs build --strict
       - uses: actions/upload-artifact@v4

@@ -66,6 +66,26 @@ def test_user_errors_exit_2_with_one_line(trained, tmp_path, capsys):
     assert "no_such_clip" in capsys.readouterr().err
 
 
+PERF_LEARN_BUDGETS = ["--trot-minutes", "0.01", "--nightly-minutes", "0.01"]
+
+
+@pytest.mark.parametrize("part", ["trot", "nightly"])
+def test_perf_learn_json_of_one_part_has_its_documented_keys(part, tmp_path, capsys):
+    args = ["perf", "learn", "--json", "--only", part, *PERF_LEARN_BUDGETS]
+    assert main([*args, "--nightly-clips", "stand_trot_2s", "--out", str(tmp_path)]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"backend", part}
+    if part == "trot":
+        assert {"wall_s", "env_steps", "reached"} <= set(result["trot"])
+    else:
+        assert result["nightly"]["clips"] == 2
+        assert {"survived", "tracked"} <= set(result["nightly"])
+
+
+# The speed part trains SB3's default update (10 epochs of 64-sample minibatches) and two
+# torch threads beside ours at the benchmark's full size: 40-50 s here, so the whole JSON is
+# checked nightly; its trot and nightly parts above, by default.
+@pytest.mark.slow
 def test_perf_learn_json_has_the_documented_keys(tmp_path, capsys):
     code = main(
         [

@@ -4,7 +4,9 @@ its recording. A screenshot is kept (``$QUADMIMIC_ARTIFACTS``, else the test's t
 
 Runs where the system's ``chromium`` (or ``$QUADMIMIC_CHROMIUM``) and ``playwright`` exist
 (``apt-get install chromium``, ``pip install -e ".[browser]"``); skips otherwise. Never
-``playwright install``: the test drives the system browser.
+``playwright install``: the test drives the system browser. ``$QUADMIMIC_CHROMIUM_WAIT`` names
+a file that an install running beside the tests creates when it ends (``.ci/run`` installs
+Chromium while pip installs the project): the browser is looked up once that file exists.
 """
 
 from __future__ import annotations
@@ -23,16 +25,9 @@ from quadmimic.reports.html import build_html
 from quadmimic.reports.report import build_report
 from quadmimic.reports.serve import make_server, page_url
 
-# QUADMIMIC_CHROMIUM: another Chromium build (e.g. a CI runner's google-chrome).
-CHROMIUM = (
-    os.environ.get("QUADMIMIC_CHROMIUM")
-    or shutil.which("chromium")
-    or shutil.which("chromium-browser")
-)
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(CHROMIUM is None, reason="no system chromium (apt-get install chromium)"),
-]
+pytestmark = pytest.mark.browser
+# An apt install of Chromium took 2 min 12 s here (2026-12-19).
+INSTALL_WAIT_S = 600
 sync_api = pytest.importorskip(
     "playwright.sync_api", reason="playwright not installed (pip install -e '.[browser]')"
 )
@@ -44,6 +39,26 @@ ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader"
 LOCAL = ("http://127.0.0.1", "data:", "blob:", "file:")
 # Compiling the viewer's 49 MB wasm with software rendering takes tens of seconds on 2 cores.
 START_S, LOAD_S = 240, 300
+
+
+def _chromium() -> str:
+    """The browser to drive (``$QUADMIMIC_CHROMIUM``: another build, e.g. a CI runner's
+    google-chrome; else the system's), after the install ``$QUADMIMIC_CHROMIUM_WAIT`` waits
+    for has ended; the test skips without one."""
+    done = os.environ.get("QUADMIMIC_CHROMIUM_WAIT")
+    deadline = time.monotonic() + INSTALL_WAIT_S
+    while done and not Path(done).exists():
+        if time.monotonic() > deadline:
+            pytest.fail(f"the Chromium install did not end within {INSTALL_WAIT_S} s ({done})")
+        time.sleep(1.0)
+    found = (
+        os.environ.get("QUADMIMIC_CHROMIUM")
+        or shutil.which("chromium")
+        or shutil.which("chromium-browser")
+    )
+    if found is None:
+        pytest.skip("no system chromium (apt-get install chromium)")
+    return found
 
 
 def _artifacts(tmp_path: Path) -> Path:
@@ -62,8 +77,9 @@ def report(smoke_home, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def browser():
+    executable = _chromium()
     with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        browser = p.chromium.launch(executable_path=executable, args=ARGS)
         yield browser
         browser.close()
 
