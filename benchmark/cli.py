@@ -198,9 +198,31 @@ def _loudness(level: int):
             os.environ[VERBOSITY_ENV] = previous
 
 
+TORCH_CACHE_ENV = "TORCHINDUCTOR_CACHE_DIR"
+
+
+def keep_torch_cache_out_of_tmp() -> None:
+    """Point torch's compile cache at ``~/.cache/torch/inductor`` unless it is set.
+
+    torch creates that cache (``$TMPDIR/torchinductor_$USER`` by default) the first time it
+    imports ``torch._dynamo``, which every optimizer does, though nothing here compiles: a
+    ``bench`` command would leave a folder in the temp directory. Where the cache folder
+    cannot be made, torch's default stays."""
+    if os.environ.get(TORCH_CACHE_ENV):
+        return
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    folder = os.path.join(base, "torch", "inductor")
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError:
+        return
+    os.environ[TORCH_CACHE_ENV] = folder
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    keep_torch_cache_out_of_tmp()
     if args.quiet and args.verbose:  # one given before the command, the other after it
         parser.error("argument -q/--quiet: not allowed with argument -v/--verbose")
     errors = USER_ERRORS + tuple(
