@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -49,15 +50,13 @@ SOURCE_PARAMS = [
     pytest.param(fmt, name, id=f"{fmt}/{name}", marks=() if (fmt, name) in QUICK else [SLOW])
     for fmt, name in SOURCES
 ]
-_IMPORTED: dict[tuple[str, str], object] = {}
 
 
+@functools.cache
 def _imported(shared: Path, fmt: str, name: str):
     """The shared file imported with the importer's defaults, once per test process."""
-    if (fmt, name) not in _IMPORTED:
-        robot = "laikago" if fmt == "motion-imitation" else None
-        _IMPORTED[fmt, name] = import_motion(_path(shared, fmt, name), fmt, robot=robot)
-    return _IMPORTED[fmt, name]
+    robot = "laikago" if fmt == "motion-imitation" else None
+    return import_motion(_path(shared, fmt, name), fmt, robot=robot)
 
 
 @pytest.mark.parametrize(("fmt", "name"), SOURCE_PARAMS)
