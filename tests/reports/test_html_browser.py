@@ -1,6 +1,6 @@
 """The HTML report of a smoke run in a real browser (headless Chromium, driven by Playwright):
-figures render, tables sort, and a replay opens Rerun's web viewer in the page, which loads
-its recording. A screenshot is kept (``$QUADMIMIC_ARTIFACTS``, else the test's temp dir).
+figures render and tables sort; nightly, a replay opens Rerun's web viewer in the page, which
+loads its recording. Screenshots are kept (``$QUADMIMIC_ARTIFACTS``, else the test's temp dir).
 
 Runs where the system's ``chromium`` (or ``$QUADMIMIC_CHROMIUM``) and ``playwright`` exist
 (``apt-get install chromium``, ``pip install -e ".[browser]"``); skips otherwise. Never
@@ -183,12 +183,10 @@ def _replay_loads(page, server, folder: Path, responses: list, began: float) -> 
     return loaded
 
 
-def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, tmp_path):
+def test_report_page_renders_and_its_tables_sort(report, browser, tmp_path):
     problems: list[str] = []
-    responses: list[tuple[int, str]] = []
-    began = time.perf_counter()
     with _serving(report.parent) as server:
-        page = _page(browser, problems, responses)
+        page = _page(browser, problems)
         page.goto(page_url(server) + "?renderer=webgl")
         _figures_rendered(page)
         assert page.locator("h2").count() >= 1
@@ -200,7 +198,23 @@ def test_report_page_renders_and_a_replay_loads_its_recording(report, browser, t
         table = header.locator("xpath=ancestor::table")
         first = table.locator("tbody tr").first.locator("td").nth(1).inner_text()
         assert header.get_attribute("aria-sort") == "descending" and first == "1.5"
+        assert page.locator("button.replay").first.get_attribute("data-rrd").startswith("replays/")
+        _shot(page, tmp_path, "report_page.png")
+        assert problems == []
 
+
+# Nightly: the viewer starts in about 10 s, but then parses the recording's A1 meshes and
+# renders them in software WebGL: a minute of a core's time (66-78 CPU-s of Chromium, measured
+# 2026-12-20) that no smaller check replaces. The page itself is checked by default above.
+@pytest.mark.slow
+def test_a_replay_of_the_report_page_loads_its_recording(report, browser, tmp_path):
+    problems: list[str] = []
+    responses: list[tuple[int, str]] = []
+    began = time.perf_counter()
+    with _serving(report.parent) as server:
+        page = _page(browser, problems, responses)
+        page.goto(page_url(server) + "?renderer=webgl")
+        _figures_rendered(page)
         recording = page.locator("button.replay").first.get_attribute("data-rrd")
         assert recording.startswith("replays/")
         loaded = _replay_loads(page, server, report.parent, responses, began)
