@@ -29,7 +29,7 @@ import numpy as np
 
 from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER, LEGS
 from quadmimic.assets.robot.ik import leg_ik
-from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.assets.robot.kinematics import foot_positions
 from quadmimic.assets.robot.mjcf import FLOOR, FOOT_GEOMS, robot_spec
 from quadmimic.assets.robot.model import RobotDescription, load_robot
 from quadmimic.assets.robot.rotations import quat_to_matrix
@@ -111,22 +111,35 @@ def pose_contacts(
     self_depth = np.zeros(frames)
     self_pair = np.full((frames, 2), -1)
     qpos = np.concatenate([root_pos, root_quat, joint_pos], axis=1)
+    # The loop only collects each frame's contacts; what they say is worked out for all the
+    # frames at once below (the per-frame numpy calls cost more than the collision itself).
+    counts = np.zeros(frames, dtype=np.int64)
+    geom_rows, dist_rows = [], []
+    kinematics, collision = mujoco.mj_kinematics, mujoco.mj_collision
     for f in range(frames):
         data.qpos[:] = qpos[f]
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_collision(model, data)
-        n = data.ncon
-        if not n:
-            continue
-        geoms = np.asarray(data.contact.geom[:n])
-        dist = np.asarray(data.contact.dist[:n])
-        on_floor = (geoms == cm.floor).any(axis=1)
-        other = np.where(geoms[:, 0] == cm.floor, geoms[:, 1], geoms[:, 0])
-        np.minimum.at(clearance[f], other[on_floor], dist[on_floor])
-        overlap = ~on_floor & (dist < 0)
-        if overlap.any():
-            k = int(np.argmin(np.where(overlap, dist, np.inf)))
-            self_depth[f], self_pair[f] = -dist[k], geoms[k]
+        kinematics(model, data)
+        collision(model, data)
+        if data.ncon:
+            contact = data.contact
+            counts[f] = data.ncon
+            geom_rows.append(contact.geom.copy())
+            dist_rows.append(contact.dist.copy())
+    if not geom_rows:
+        return PoseContacts(clearance, self_depth, self_pair)
+    geoms, dist = np.concatenate(geom_rows), np.concatenate(dist_rows)
+    frame = np.repeat(np.arange(frames), counts)
+    on_floor = (geoms == cm.floor).any(axis=1)
+    other = np.where(geoms[:, 0] == cm.floor, geoms[:, 1], geoms[:, 0])
+    np.minimum.at(clearance, (frame[on_floor], other[on_floor]), dist[on_floor])
+    overlap = np.flatnonzero(~on_floor & (dist < 0))
+    if len(overlap):
+        # Per frame, its deepest overlap (the first of equals, in contact order).
+        overlap = overlap[np.lexsort((overlap, dist[overlap], frame[overlap]))]
+        first = np.ones(len(overlap), dtype=bool)
+        first[1:] = frame[overlap[1:]] != frame[overlap[:-1]]
+        k = overlap[first]
+        self_depth[frame[k]], self_pair[frame[k]] = -dist[k], geoms[k]
     return PoseContacts(clearance, self_depth, self_pair)
 
 
@@ -141,11 +154,11 @@ def sagged_pose(
     """(root_pos, joint_pos) with the trunk ``sag`` m lower and each stance foot (its centre
     within ``contact_margin`` of its resting height) held in place by the leg's IK, clipped to
     the paper's joint bounds; swing legs keep their angles."""
-    kin = forward_kinematics(robot, root_pos, root_quat, joint_pos)
-    stance = kin.feet[..., 2] < robot.foot_radius + contact_margin  # (F, 4)
+    feet = foot_positions(robot, root_pos, root_quat, joint_pos)
+    stance = feet[..., 2] < robot.foot_radius + contact_margin  # (F, 4)
     low = root_pos - np.array([0.0, 0.0, sag])
     rot = quat_to_matrix(root_quat)
-    feet_base = np.einsum("nji,nlj->nli", rot, kin.feet - low[:, None, :])
+    feet_base = np.einsum("nji,nlj->nli", rot, feet - low[:, None, :])
     held = np.clip(leg_ik(robot, feet_base), JOINT_LOWER, JOINT_UPPER)
     joints = np.where(np.repeat(stance, 3, axis=1), held, joint_pos)
     return low, joints

@@ -12,7 +12,9 @@ up to the toes, so one model serves both.
 
 from __future__ import annotations
 
+import atexit
 import functools
+import os
 from pathlib import Path
 
 import numpy as np
@@ -37,9 +39,11 @@ def motor_to_urdf(angles: np.ndarray) -> np.ndarray:
 
 
 class _Laikago:
-    """The Laikago in a private pybullet DIRECT client (closed on exit)."""
+    """The Laikago in a private pybullet DIRECT client, loaded once per process (the URDF's
+    meshes take ~0.8 s to load, more than the FK of a whole clip). Every query sets the base
+    and all joints, so what an earlier query left does not change its answer."""
 
-    def __enter__(self):
+    def __init__(self) -> None:
         import pybullet_data
 
         from quadmimic.assets.quiet_import import import_pybullet
@@ -49,10 +53,11 @@ class _Laikago:
         self.client = pybullet.connect(pybullet.DIRECT)
         urdf = Path(pybullet_data.getDataPath()).joinpath(*LAIKAGO_URDF)
         self.body = pybullet.loadURDF(str(urdf), physicsClientId=self.client)
-        return self
+        atexit.register(self.close)
 
-    def __exit__(self, *exc) -> None:
-        self.p.disconnect(physicsClientId=self.client)
+    def close(self) -> None:
+        if self.p.isConnected(physicsClientId=self.client):
+            self.p.disconnect(physicsClientId=self.client)
 
     def keypoints(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p, c, body = self.p, self.client, self.body
@@ -65,10 +70,16 @@ class _Laikago:
         return world[:4], world[4:]
 
 
+@functools.lru_cache(maxsize=1)
+def _laikago(pid: int) -> _Laikago:
+    """The process's Laikago (keyed by process id: a forked child loads its own)."""
+    return _Laikago()
+
+
 def laikago_keypoints(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Laikago hip joints and toes (T, 4, 3), world, for motion-imitation frames (T, 19)."""
-    with _Laikago() as laikago:
-        pairs = [laikago.keypoints(frame) for frame in frames]  # pybullet FK: one per frame
+    laikago = _laikago(os.getpid())
+    pairs = [laikago.keypoints(frame) for frame in frames]  # pybullet FK: one per frame
     return np.stack([h for h, _ in pairs]), np.stack([t for _, t in pairs])
 
 

@@ -28,13 +28,23 @@ def _leg_fk(q: np.ndarray, l1, l2, l3) -> tuple[np.ndarray, np.ndarray]:
     sx, sz = -l2 * s1 - l3 * s12, -l2 * c1 - l3 * c12  # sagittal foot, before the hip roll
     c0, s0 = np.cos(q0), np.sin(q0)
     vy = np.broadcast_to(l1, sx.shape)
-    foot = np.stack([sx, vy * c0 - sz * s0, vy * s0 + sz * c0], axis=-1)
-    d0 = np.stack([np.zeros_like(sx), -vy * s0 - sz * c0, vy * c0 - sz * s0], axis=-1)
-    dx1, dz1 = -l2 * c1 - l3 * c12, l2 * s1 + l3 * s12
-    dx2, dz2 = -l3 * c12, l3 * s12
-    d1 = np.stack([dx1, -dz1 * s0, dz1 * c0], axis=-1)
-    d2 = np.stack([dx2, -dz2 * s0, dz2 * c0], axis=-1)
-    return foot, np.stack([d0, d1, d2], axis=-1)
+    # Filled in place: np.stack costs more than the arithmetic at these sizes.
+    foot = np.empty((*sx.shape, 3))
+    foot[..., 0] = sx
+    foot[..., 1] = vy * c0 - sz * s0
+    foot[..., 2] = vy * s0 + sz * c0
+    jac = np.empty((*sx.shape, 3, 3))  # columns: d foot / d q0, q1, q2
+    jac[..., 0, 0] = 0.0
+    jac[..., 1, 0] = -vy * s0 - sz * c0
+    jac[..., 2, 0] = vy * c0 - sz * s0
+    dz1, dz2 = l2 * s1 + l3 * s12, l3 * s12
+    jac[..., 0, 1] = -l2 * c1 - l3 * c12
+    jac[..., 1, 1] = -dz1 * s0
+    jac[..., 2, 1] = dz1 * c0
+    jac[..., 0, 2] = -l3 * c12
+    jac[..., 1, 2] = -dz2 * s0
+    jac[..., 2, 2] = dz2 * c0
+    return foot, jac
 
 
 def bounded_leg_ik(
@@ -144,9 +154,11 @@ def _bounded_search(q, goal, weight, frame, geometry, iterations: int) -> np.nda
 
 def _z_weights(weight: np.ndarray, err_z: np.ndarray) -> np.ndarray:
     """Per-axis weights (..., 3) from (..., 4) weights and the world z error (target - foot)."""
-    return np.stack(
-        [weight[..., 0], weight[..., 1], np.where(err_z > 0, weight[..., 3], weight[..., 2])], -1
-    )
+    out = np.empty((*np.broadcast_shapes(weight.shape[:-1], err_z.shape), 3))
+    out[..., 0] = weight[..., 0]
+    out[..., 1] = weight[..., 1]
+    out[..., 2] = np.where(err_z > 0, weight[..., 3], weight[..., 2])
+    return out
 
 
 def whole_body_ik(

@@ -19,7 +19,7 @@ from quadmimic.assets.motions.retarget_ik import (
 )
 from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER
 from quadmimic.assets.robot.ik import leg_ik
-from quadmimic.assets.robot.kinematics import forward_kinematics
+from quadmimic.assets.robot.kinematics import foot_positions
 from quadmimic.assets.robot.model import RobotDescription
 from quadmimic.assets.robot.rotations import matrix_to_quat, matrix_to_rotvec, rotvec_to_matrix
 
@@ -47,7 +47,7 @@ def project_reachable(
     for _ in range(passes):
         feet_base = np.einsum("nji,nlj->nli", rot, out - pos[:, None, :])
         joints = np.clip(leg_ik(robot, feet_base), JOINT_LOWER, JOINT_UPPER)
-        out = forward_kinematics(robot, pos, quat, joints).feet
+        out = foot_positions(robot, pos, quat, joints)
         out[..., 2] = np.where(contacts, raw[..., 2], np.maximum(out[..., 2], floor))
     return out
 
@@ -82,7 +82,7 @@ def reachable_locks(
     feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
     joints = bounded_leg_ik(robot, feet_base, weights, rot)
     for _ in range(rounds):
-        feet = forward_kinematics(robot, pos, matrix_to_quat(rot), joints).feet
+        feet = foot_positions(robot, pos, matrix_to_quat(rot), joints)
         if not (contacts & (np.linalg.norm(feet[..., :2] - locks, axis=-1) > tolerance)).any():
             break
         # Only frames where a foot misses its target need the trunk to move; the rest stay.
@@ -121,4 +121,4 @@ def reachable_locks(
 
 def _miss(robot, pos, rot, joints, locks) -> np.ndarray:
     """Horizontal foot-to-lock offsets (T, 4, 2) of a pose."""
-    return forward_kinematics(robot, pos, matrix_to_quat(rot), joints).feet[..., :2] - locks
+    return foot_positions(robot, pos, matrix_to_quat(rot), joints)[..., :2] - locks

@@ -104,21 +104,23 @@ def settled_clearance(
     every = max(1, round(servos.sample_seconds / servos.timestep))
     samples = max(1, round(servos.seconds / servos.timestep) // every)
     frames = len(root_pos)
-    out = np.full((frames, collision_model().model.ngeom), np.inf)
+    if frames == 0:
+        return np.full((0, collision_model().model.ngeom), np.inf)
+    trace = np.empty((frames, samples + 1, model.nq))
     for f in range(frames):
         mujoco.mj_resetData(model, data)
         data.qpos[:3], data.qpos[3:7], data.qpos[7:] = root_pos[f], root_quat[f], joint_pos[f]
         data.ctrl[:] = joint_pos[f]
-        trace = np.empty((samples + 1, model.nq))
-        trace[0] = data.qpos
+        trace[f, 0] = data.qpos
         for k in range(samples):
             mujoco.mj_step(model, data, every)
-            trace[k + 1] = data.qpos
-        if not np.isfinite(trace).all():
+            trace[f, k + 1] = data.qpos
+        if not np.isfinite(trace[f]).all():
             raise ValueError(f"the settle of pose {f} diverged")
-        clear = pose_contacts(trace[:, :3], trace[:, 3:7], trace[:, 7:]).clearance
-        out[f] = clear.min(axis=0)
-    return out
+    # Every sample of every pose in one pass of the collision check.
+    flat = trace.reshape(frames * (samples + 1), model.nq)
+    clear = pose_contacts(flat[:, :3], flat[:, 3:7], flat[:, 7:]).clearance
+    return clear.reshape(frames, samples + 1, -1).min(axis=1)
 
 
 def pair_settled_clearance(

@@ -6,6 +6,8 @@ does not solve rather than returning wrong angles.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from quadmimic.assets.robot.model import RobotDescription
@@ -14,8 +16,11 @@ _X = np.array([1.0, 0.0, 0.0])
 _Y = np.array([0.0, 1.0, 0.0])
 
 
+@functools.lru_cache(maxsize=8)
 def leg_geometry(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Hip origins (4, 3), signed hip-to-thigh offsets l1 (4,), thigh and calf lengths (4,)."""
+    """Hip origins (4, 3), signed hip-to-thigh offsets l1 (4,), thigh and calf lengths (4,)
+    (read-only arrays; cached per robot: the retargeter's IK asks for them thousands of times,
+    and the structure checks cost more than the IK of a small batch)."""
     axes_ok = np.allclose(robot.joint_axis[:, 0], _X) and np.allclose(robot.joint_axis[:, 1:], _Y)
     frames_ok = np.allclose(robot.joint_frame, np.eye(3))
     thigh = robot.joint_origin[:, 1]
@@ -27,7 +32,10 @@ def leg_geometry(robot: RobotDescription) -> tuple[np.ndarray, np.ndarray, np.nd
     )
     if not (axes_ok and frames_ok and offsets_ok):
         raise ValueError("leg IK supports the A1 structure only (hip about x, thigh/calf about y)")
-    return robot.joint_origin[:, 0], thigh[:, 1], -knee[:, 2], -robot.foot_offset[:, 2]
+    tables = (robot.joint_origin[:, 0], thigh[:, 1], -knee[:, 2], -robot.foot_offset[:, 2])
+    for table in tables:
+        table.flags.writeable = False
+    return tables
 
 
 def leg_ik(robot: RobotDescription, feet_base: np.ndarray) -> np.ndarray:

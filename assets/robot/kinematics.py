@@ -49,11 +49,45 @@ def _rotations(k: np.ndarray, k_sq: np.ndarray, angle: np.ndarray) -> np.ndarray
     return xp.eye(3) + s * k + (1.0 - c) * k_sq
 
 
+def _rotate(xp, rot: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """``einsum("nlij,lj->nli", rot, vectors)``: per leg l, frames (N, 4, 3, 3) times a vector
+    (4, 3). For float64 numpy it is written out: numpy's einsum takes ~4x as long here, and
+    the sum is taken in the order its SIMD loop takes it, (x0 + x2) + x1, plus 0.0 (its
+    accumulators start at +0, so an exact zero comes out +0), which gives the same bits (a
+    test holds the two equal)."""
+    if xp is not np or rot.dtype != np.float64:
+        return xp.einsum("nlij,lj->nli", rot, vectors)
+    v = vectors[None, :, None, :]
+    return (rot[..., 0] * v[..., 0] + rot[..., 2] * v[..., 2]) + rot[..., 1] * v[..., 1] + 0.0
+
+
 def forward_kinematics(
     robot: RobotDescription, base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray
 ) -> Kinematics:
     """FK of N states: base position (N, 3), quaternion wxyz (N, 4), joint angles (N, 12)."""
     xp = namespace(base_pos, base_quat, joint_pos)
+    base_rot, feet, joint_world, axis_world, com_world = _chain(
+        xp, robot, base_pos, base_quat, joint_pos, full=True
+    )
+    trunk_com = base_pos + base_rot @ constant(xp, robot.trunk_com)
+    com = (
+        robot.trunk_mass * trunk_com
+        + xp.einsum("lk,nlki->ni", constant(xp, robot.link_mass), com_world)
+    ) / robot.total_mass
+    return Kinematics(base_rot, com, feet, joint_world, axis_world, com_world)
+
+
+def foot_positions(
+    robot: RobotDescription, base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray
+) -> np.ndarray:
+    """The feet (N, 4, 3) of :func:`forward_kinematics` (the same values), computing nothing
+    else: the retargeter's IK loops ask for feet only, hundreds of times a clip."""
+    xp = namespace(base_pos, base_quat, joint_pos)
+    return _chain(xp, robot, base_pos, base_quat, joint_pos, full=False)[1]
+
+
+def _chain(xp, robot: RobotDescription, base_pos, base_quat, joint_pos, full: bool) -> tuple:
+    """Base rotation, feet, joint origins and, if ``full``, joint axes and link CoMs (world)."""
     # The robot's tables on the inputs' device: the numpy arrays themselves for numpy.
     joint_origin, joint_frame = constant(xp, robot.joint_origin), constant(xp, robot.joint_frame)
     joint_axis, link_com = constant(xp, robot.joint_axis), constant(xp, robot.link_com)
@@ -63,24 +97,20 @@ def forward_kinematics(
     parent_rot = xp.broadcast_to(base_rot[:, None], (n, 4, 3, 3))
     parent_pos = xp.broadcast_to(base_pos[:, None], (n, 4, 3))
     joint_world = xp.empty((n, 4, 3, 3))
-    axis_world = xp.empty((n, 4, 3, 3))
-    com_world = xp.empty((n, 4, 3, 3))
+    axis_world = xp.empty((n, 4, 3, 3)) if full else None
+    com_world = xp.empty((n, 4, 3, 3)) if full else None
     axis_k, axis_k_sq = (constant(xp, table) for table in _axis_tables(robot))
     for level in range(3):
-        pos = parent_pos + xp.einsum("nlij,lj->nli", parent_rot, joint_origin[:, level])
+        pos = parent_pos + _rotate(xp, parent_rot, joint_origin[:, level])
         frame = parent_rot @ joint_frame[None, :, level]
         rot = frame @ _rotations(axis_k[:, level], axis_k_sq[:, level], q[:, :, level])
         joint_world[:, :, level] = pos
-        axis_world[:, :, level] = xp.einsum("nlij,lj->nli", frame, joint_axis[:, level])
-        com_world[:, :, level] = pos + xp.einsum("nlij,lj->nli", rot, link_com[:, level])
+        if full:
+            axis_world[:, :, level] = _rotate(xp, frame, joint_axis[:, level])
+            com_world[:, :, level] = pos + _rotate(xp, rot, link_com[:, level])
         parent_rot, parent_pos = rot, pos
-    feet = parent_pos + xp.einsum("nlij,lj->nli", parent_rot, constant(xp, robot.foot_offset))
-    trunk_com = base_pos + base_rot @ constant(xp, robot.trunk_com)
-    com = (
-        robot.trunk_mass * trunk_com
-        + xp.einsum("lk,nlki->ni", constant(xp, robot.link_mass), com_world)
-    ) / robot.total_mass
-    return Kinematics(base_rot, com, feet, joint_world, axis_world, com_world)
+    feet = parent_pos + _rotate(xp, parent_rot, constant(xp, robot.foot_offset))
+    return base_rot, feet, joint_world, axis_world, com_world
 
 
 def com_velocity(

@@ -69,3 +69,24 @@ def test_fk_and_com_velocity_match_mujoco(model):
         np.testing.assert_allclose(com_vel[i], data.subtree_linvel[trunk], atol=1e-12)
         np.testing.assert_allclose(kin.feet[i], data.geom_xpos[foot_ids], atol=1e-12)
         np.testing.assert_allclose(kin.base_rot[i], data.xmat[trunk].reshape(3, 3), atol=1e-12)
+
+
+def test_the_written_out_rotation_is_einsums_bit_for_bit():
+    """FK's float64 path writes ``einsum("nlij,lj->nli")`` out in the order numpy's SIMD
+    loop sums it: every generated dataset, the real clips and the envs' numpy FK depend on
+    the two giving the same bits (a numpy whose einsum sums otherwise fails here)."""
+    from quadmimic.assets.robot.kinematics import _rotate, foot_positions
+
+    rng = np.random.default_rng(5)
+    robot = load_robot()
+    for n in (1, 2, 7, 300):
+        frames = rng.normal(size=(n, 4, 3, 3))
+        shared = np.broadcast_to(rng.normal(size=(n, 1, 3, 3)), (n, 4, 3, 3))
+        for rot in (frames, shared, np.zeros((n, 4, 3, 3))):
+            for table in (robot.joint_origin[:, 1], robot.foot_offset, rng.normal(size=(4, 3))):
+                written = _rotate(np, rot, table)
+                assert written.tobytes() == np.einsum("nlij,lj->nli", rot, table).tobytes()
+        quat = quat_normalize(rng.normal(size=(n, 4)))
+        pos, joints = rng.normal(size=(n, 3)), NOMINAL_POSE + rng.normal(0, 0.4, (n, 12))
+        feet = forward_kinematics(robot, pos, quat, joints).feet
+        assert foot_positions(robot, pos, quat, joints).tobytes() == feet.tobytes()
