@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadmimic.assets.motions import real
 from quadmimic.assets.motions.builtin import trot_clip
-from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.motions.clip import ClipFormatError, load_clip
 from quadmimic.assets.motions.importers import (
     import_motion,
     laikago_config,
@@ -52,6 +53,14 @@ SOURCE_PARAMS = [
 ]
 
 
+def _in_real_build(fmt: str, name: str) -> bool:
+    """Whether the ``real`` dataset imports this file exactly as the importer's defaults do
+    (a whole dog session of its own name and no declared type: not looped, not trimmed)."""
+    whole = [s.name for s in real.SOURCES if s.motion_type == "imported" and not s.loop]
+    defaults = [s.name for s in real.SOURCES if s.trim is None and s.fmt == "dog-keypoints"]
+    return fmt == "dog-keypoints" and name in whole and name in defaults
+
+
 @functools.cache
 def _imported(shared: Path, fmt: str, name: str):
     """The shared file imported with the importer's defaults, once per test process."""
@@ -59,9 +68,20 @@ def _imported(shared: Path, fmt: str, name: str):
     return import_motion(_path(shared, fmt, name), fmt, robot=robot)
 
 
+def _clip(request, shared: Path, fmt: str, name: str):
+    """The default import of a shared file: the session's ``real`` build's clip where that
+    build made the same import (its 15 imports run once per session anyway), else imported."""
+    if not _in_real_build(fmt, name):
+        return _imported(shared, fmt, name)
+    home = request.getfixturevalue("real_home")
+    return load_clip(home / "motions" / real.REAL_DATASET / f"{name}.npz")
+
+
 @pytest.mark.parametrize(("fmt", "name"), SOURCE_PARAMS)
-def test_every_shared_clip_imports_and_passes_the_quality_checks(shared_motions, fmt, name):
-    clip = _imported(shared_motions, fmt, name)
+def test_every_shared_clip_imports_and_passes_the_quality_checks(
+    request, shared_motions, fmt, name
+):
+    clip = _clip(request, shared_motions, fmt, name)
     result = check_clip(clip)
     # dog_turn00's feet still meet in a few frames of the turn (both planted, or both just
     # lifting: a self-collision the retargeter does not undo yet); everything else passes,
@@ -78,10 +98,10 @@ def test_every_shared_clip_imports_and_passes_the_quality_checks(shared_motions,
     assert heading[0] > 0.95 * np.linalg.norm(heading)
 
 
-def test_clip_lengths_follow_the_source(shared_motions):
+def test_clip_lengths_follow_the_source(request, shared_motions):
     # The dog captures are 60 Hz already; hopturn is 24 Hz and is resampled to 60 Hz.
     rows = (shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt").read_text()
-    walk = _imported(shared_motions, "dog-keypoints", "dog_walk00")
+    walk = _clip(request, shared_motions, "dog-keypoints", "dog_walk00")
     assert walk.num_frames == len(rows.splitlines())
     frames = len(
         json.loads((shared_motions / "laikago_clips" / "hopturn.txt").read_text())["Frames"]
