@@ -93,6 +93,7 @@ def import_summary(clip) -> str:
             ("clearance_adjusted_frames", "lifted clear of the floor"),
             ("settle_adjusted_frames", "held poses made to settle clear"),
             ("separation_adjusted_frames", "with a swing foot moved around another leg"),
+            ("lock_separation_adjusted_frames", "with planted feet moved apart"),
         )
         if info.get(key)
     )

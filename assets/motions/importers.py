@@ -67,10 +67,11 @@ __all__ = ["import_motion", "laikago_config", "read_dog_keypoints", "read_motion
 
 FORMATS = ("dog-keypoints", "motion-imitation", "deepmimic")
 ROBOTS = ("laikago",)
-IMPORTER_VERSION = 4
+IMPORTER_VERSION = 5
 """Recorded in every imported clip's info: 2 added loops, DeepMimic files and reach limits; 3 keeps
 every non-foot geom clear of the floor under the quality check's sag; 4 puts held (standing)
-poses' feet under their hips and keeps them clear as they settle on the servos."""
+poses' feet under their hips and keeps them clear as they settle on the servos; 5 moves the
+stance locks of planted feet of a pair or a side apart (``RetargetConfig.stance_gap``)."""
 CYCLE_OFFSETS = ("file", "none", "position", "heading")
 """``file``: what the file says (dog captures: position); ``heading``: position and turn."""
 MAX_DURATION = 3600.0

@@ -18,8 +18,8 @@ which :attr:`RealSource.trim` records.
 
 ``build_real()`` writes ``motions_dir()/real/<name>.npz`` and a ``manifest.json`` with each
 clip's provenance: source file (path, sha256, format, licence), importer version, loop,
-frames the reach limit, the floor clearance, the settle and the leg separation adjusted, and
-the clip's sha256. A manifest that matches the sources,
+frames the reach limit, the floor clearance, the settle and the leg separation (of swing
+feet, and of stance locks) adjusted, and the clip's sha256. A manifest that matches the sources,
 the importer version and every clip's hash makes a build a no-op.
 """
 
@@ -285,6 +285,7 @@ def _import(root: Path, path: Path, source: RealSource, identity: dict) -> dict:
         "clearance_adjusted_frames": clip.info.get("clearance_adjusted_frames", 0),
         "settle_adjusted_frames": clip.info.get("settle_adjusted_frames", 0),
         "separation_adjusted_frames": clip.info.get("separation_adjusted_frames", 0),
+        "lock_separation_adjusted_frames": clip.info.get("lock_separation_adjusted_frames", 0),
         "source_frames": clip.info.get("source_frames"),
     }
 

@@ -70,7 +70,11 @@ refit, blended in and out over ~0.2 s), then lifts its pairs by what is still mi
 After the stance locks, legs that would pass through each other (a turning dog's crossed
 fore legs, a hind paw landing on the fore paw) have their swing feet moved sideways around
 the other leg (:mod:`quadmimic.assets.motions.retarget_separation`; stance feet stay;
-``info["separation_adjusted_frames"]``).
+``info["separation_adjusted_frames"]``). Planted feet cannot move around each other, so
+before that the stance locks of a pair or a side that are down together (or one just after
+the other: a hind paw landing in the fore paw's print) and nearer than ``stance_gap`` move
+apart, each by half of what is missing (step 5, inside the lock fit;
+``info["lock_separation_adjusted_frames"]``).
 """
 
 from __future__ import annotations
@@ -156,11 +160,26 @@ class RetargetConfig:
     (:mod:`quadmimic.assets.motions.retarget_separation`). Negative: legs may cross
     (importer version 3's clips)."""
     leg_along: float = 0.06
+    stance_gap: float = 0.06
+    """m: planted feet of a pair or a side (their contact runs overlapping in time, or within
+    0.1 s of it: a hind paw landing where the fore paw just lifted) have their stance locks
+    moved apart to at least this (:func:`~quadmimic.assets.motions.retarget_separation.
+    separate_locks`), where swing separation cannot help. Negative: locks stay (importer
+    version 4's clips)."""
+    foot_gap: float = 0.045
+    """m: a swing foot nearer than this to the other foot of its side (the 2 cm foot spheres
+    plus 5 mm) also rises over it: a hind paw landing across the path of the fore paw
+    leaving, where no sideways move parts them. Negative: not (importer version 4's
+    clips)."""
     stance_tuck: float = 1.0
     """Held frames move each foot this fraction of its fore-aft offset from its hip toward
     under the hip (blended in and out over ~0.2 s). A dog stands with its hind paws tucked
     ~10 cm forward of its hips; the A1 on soft servos tips back over feet placed so. 0: the
     source's placement."""
+    settle_feet: int = 3
+    """Held poses have at least this many feet down: 3 keeps a fore foot stepping in place
+    under a standing trunk in the held run (on three legs the trunk tips and sinks further);
+    4: importer version 4's clips."""
     settle_stride: int = 6
     """Every this many held frames settle (the rest interpolate): a pose settles in ~20 ms."""
     settle_step: float = 0.01
@@ -181,6 +200,8 @@ class RetargetConfig:
                 raise ValueError(f"RetargetConfig.{name} must be positive")
         if not 0.0 <= self.ground_percentile <= 100.0:
             raise ValueError("RetargetConfig.ground_percentile must be in [0, 100]")
+        if self.settle_feet not in (3, 4):
+            raise ValueError("RetargetConfig.settle_feet must be 3 or 4")
         if self.settle_stride < 1 or self.settle_step <= 0:
             raise ValueError("RetargetConfig: settle_stride >= 1 and settle_step > 0")
         if self.min_phase_frames < 1 or self.knee_iterations < 0:
@@ -318,7 +339,9 @@ def retarget_keypoints(
 
     labels = run_labels(contacts)
     sitting = motion_type in SIT_MOTION_TYPES  # a sit is meant to bring knees and calves down
-    still = held_frames(hips, contacts, fps, -1.0 if sitting else cfg.settle_speed)
+    still = held_frames(
+        hips, contacts, fps, -1.0 if sitting else cfg.settle_speed, min_feet=cfg.settle_feet
+    )
     settle_lifted = np.zeros(frames, dtype=bool)
     tuck_level = np.zeros(frames)  # per held run: 0 (the source's feet) .. 1 (stance_tuck)
     tuck = np.zeros(frames)
@@ -334,13 +357,29 @@ def retarget_keypoints(
         raw = a1_hips + offset + side[:, None, :] * lateral[None, :, None]
         raw[..., 2] = radius + np.maximum(height, cfg.swing_clearance)
         raw = project_reachable(robot, raw, contacts, pos, rot, quat, cfg.swing_clearance)
-        targets, pos, rot, joints, held = reachable_locks(
-            robot, raw, contacts, labels, pos, rot, fps, cfg.trunk_cutoff_hz
+        targets, pos, rot, joints, held, gapped = reachable_locks(
+            robot,
+            raw,
+            contacts,
+            labels,
+            pos,
+            rot,
+            fps,
+            cfg.trunk_cutoff_hz,
+            stance_gap=cfg.stance_gap,
+            gap_window=max(1, round(0.1 * fps)),
         )
         # Legs that would cross: their swing feet move out around the other leg (the stance
         # feet and their locks stay), and only those legs are solved again.
         targets, spread = separate_feet(
-            targets, held, pos, side, fps, cfg.leg_across, cfg.leg_along
+            targets,
+            held,
+            pos,
+            side,
+            fps,
+            cfg.leg_across,
+            cfg.leg_along,
+            foot_gap=cfg.foot_gap,
         )
         if (spread > 0).any():
             weights = np.where(held[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
@@ -394,6 +433,7 @@ def retarget_keypoints(
             "clearance_adjusted_frames": int((lift > 1e-9).any(axis=1).sum()),
             "settle_adjusted_frames": int(settle_lifted.sum()),
             "separation_adjusted_frames": int((spread > 1e-9).any(axis=1).sum()),
+            "lock_separation_adjusted_frames": int(gapped.any(axis=1).sum()),
         }
     )
     clip = MotionClip(name, motion_type, fps, pos, quat, joints, clip_info, keypoints.source)

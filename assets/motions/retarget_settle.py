@@ -15,18 +15,25 @@ from quadmimic.assets.motions.settle import pair_settled_clearance
 
 
 def held_frames(
-    hips: np.ndarray, contacts: np.ndarray, fps: float, speed: float, min_seconds: float = 0.25
+    hips: np.ndarray,
+    contacts: np.ndarray,
+    fps: float,
+    speed: float,
+    min_seconds: float = 0.25,
+    min_feet: int = 4,
 ) -> np.ndarray:
-    """(T,) bool: frames of a held pose: all four feet in contact and the hip centroid slower
-    than ``speed`` horizontally (averaged over 0.1 s, as a replay finds standing segments),
-    in runs of at least ``min_seconds`` (a gait's four-foot phases and a turn in place on
-    stepping feet are not held)."""
+    """(T,) bool: frames of a held pose: at least ``min_feet`` feet in contact and the hip
+    centroid slower than ``speed`` horizontally (averaged over 0.1 s, as a replay finds
+    standing segments), in runs of at least ``min_seconds`` (a gait's four-foot phases are
+    not held). With ``min_feet`` 3 a foot stepping in place under a standing trunk stays in
+    the held run: on three legs the servos let the trunk tip and sink further."""
     if speed <= 0:
         return np.zeros(len(hips), dtype=bool)
     centre = hips.mean(axis=1)[:, :2]
     moving = np.linalg.norm(np.gradient(centre, 1.0 / fps, axis=0), axis=1)
     width = max(1, round(0.1 * fps))
-    held = (np.convolve(moving, np.ones(width) / width, mode="same") < speed) & contacts.all(1)
+    slow = np.convolve(moving, np.ones(width) / width, mode="same") < speed
+    held = slow & (contacts.all(1) if min_feet >= 4 else contacts.sum(1) >= min_feet)
     starts, ends, values = runs(held)
     for s, e, v in zip(starts, ends, values, strict=True):
         if v and e - s < min_seconds * fps:

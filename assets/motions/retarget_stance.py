@@ -17,6 +17,7 @@ from quadmimic.assets.motions.retarget_ik import (
     bounded_leg_ik,
     whole_body_ik,
 )
+from quadmimic.assets.motions.retarget_separation import separate_locks
 from quadmimic.assets.robot.a1 import JOINT_LOWER, JOINT_UPPER
 from quadmimic.assets.robot.ik import leg_ik
 from quadmimic.assets.robot.kinematics import foot_positions
@@ -65,7 +66,9 @@ def reachable_locks(
     iterations: int = 4,
     tolerance: float = 1e-3,
     hold: float = 1e-3,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    stance_gap: float = -1.0,
+    gap_window: int = 6,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Foot targets with each contact run locked to one point, and the pose that holds it.
 
     The lock starts at the run's median. :func:`whole_body_ik` finds how far the trunk has to
@@ -73,10 +76,22 @@ def reachable_locks(
     low-passed (``trunk_cutoff_hz``) so the trunk does not jitter, and the legs are solved
     again with the trunk fixed. Where a lock is still missed at some frames of its run, the
     lock moves by the mean miss of those frames (alternating projections onto the frames'
-    reachable sets). Contact frames still more than ``hold`` off their lock are turned into
-    swing frames. Returns targets, trunk position, rotation, joints and the contacts.
+    reachable sets). Planted feet of a pair or a side nearer than ``stance_gap`` (runs that
+    overlap in time or come within ``gap_window`` frames) have their locks moved apart, at the
+    start and after every such move (:func:`~quadmimic.assets.motions.retarget_separation.
+    separate_locks`; ``stance_gap`` <= 0: never). Contact frames still more than ``hold`` off
+    their lock are turned into swing frames. Returns targets, trunk position, rotation,
+    joints, the contacts and (T, 4) bool: the contact frames whose lock the gap moved.
     """
-    locks = run_median(raw[..., :2], labels)
+
+    def separated(locks: np.ndarray) -> np.ndarray:
+        heading = rot[:, :2, 0] / np.linalg.norm(rot[:, :2, 0], axis=-1, keepdims=True)
+        locks, moved = separate_locks(locks, labels, heading, stance_gap, gap_window)
+        gapped[:] |= moved
+        return locks
+
+    gapped = np.zeros(contacts.shape, dtype=bool)
+    locks = separated(run_median(raw[..., :2], labels))
     weights = np.where(contacts[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
     targets = lock_stance(raw, contacts, locks, robot.foot_radius)
     feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
@@ -104,7 +119,7 @@ def reachable_locks(
             bad = contacts & (np.linalg.norm(feet_miss, axis=-1) > tolerance)
             if not bad.any():
                 break
-            locks = locks + run_mean(feet_miss, labels, bad.astype(float))
+            locks = separated(locks + run_mean(feet_miss, labels, bad.astype(float)))
             targets = lock_stance(raw, contacts, locks, robot.foot_radius)
     # Last resort: contact frames that still cannot hold their lock (a leg crossing under a
     # turning trunk, beyond the hip-roll bound) become swing frames, lifted to the swing
@@ -116,7 +131,7 @@ def reachable_locks(
         weights = np.where(contacts[..., None], STANCE_WEIGHTS, SWING_WEIGHTS)
         feet_base = np.einsum("nji,nlj->nli", rot, targets - pos[:, None, :])
         joints = bounded_leg_ik(robot, feet_base, weights, rot)
-    return targets, pos, rot, joints, contacts
+    return targets, pos, rot, joints, contacts, gapped & contacts
 
 
 def _miss(robot, pos, rot, joints, locks) -> np.ndarray:

@@ -54,11 +54,12 @@ def in_built(built, shared_motions, monkeypatch) -> Path:
     return built / "motions" / "real"
 
 
-# The real clips the feasibility check still flags after retargeting. The retargeter keeps
-# non-foot geoms off the floor and moves swing feet around the other legs (dog_run01's hind
-# foot on its fore foot, dog_turn00's crossed fore legs: 48 frames before); dog_turn00 still
-# has a few frames where the turning dog's feet meet with both planted or both just lifting.
-KNOWN_SELF_COLLIDING = {"dog_turn00"}
+# The real clips the feasibility check still flags after retargeting: none. The retargeter
+# keeps non-foot geoms off the floor, moves swing feet around the other legs (dog_run01's
+# hind foot on its fore foot, dog_turn00's crossed fore legs: 48 frames, importer 3), and
+# since importer 5 moves planted feet's locks apart and lifts a leaving fore foot over a
+# landing hind one (dog_turn00's last 7 frames).
+KNOWN_SELF_COLLIDING: set[str] = set()
 
 
 def test_every_real_file_imports_and_passes_looped_ones_at_ten_seconds(in_built):
@@ -92,7 +93,7 @@ def test_the_manifest_holds_each_clips_provenance(in_built, shared_motions):
         assert (shared_motions / source["licence_file"]).is_file()
         assert source["licence"].startswith(("CC BY-NC 4.0", "Apache-2.0"))
         assert len(source["sha256"]) == 64 and entry["importer_version"] == IMPORTER_VERSION
-        for key in ("reach", "clearance", "settle", "separation"):
+        for key in ("reach", "clearance", "settle", "separation", "lock_separation"):
             assert isinstance(entry[f"{key}_adjusted_frames"], int), key
         assert load_clip(in_built / entry["file"]).num_frames == entry["frames"]
     # The directory is a clip set by itself too, in the manifest's order.
@@ -118,6 +119,6 @@ def test_a_second_build_is_a_no_op_and_a_changed_clip_is_rebuilt(
     assert load_clip(in_built / "dog_pace.npz").name == "dog_pace"
     after = {p.name: p.stat().st_mtime_ns for p in in_built.glob("*.npz")}
     assert [n for n in before if after[n] != before[n]] == ["dog_pace.npz"]  # only it redone
-    assert main(["motions", "check", "real"]) == 1  # the self-colliding clip
+    assert main(["motions", "check", "real"]) == (1 if KNOWN_SELF_COLLIDING else 0)
     assert f"{15 - len(KNOWN_SELF_COLLIDING)} of 15 clips passed" in capsys.readouterr().out
     assert os.environ[real.REAL_MOTIONS_ENV]  # the fixture's setting was used

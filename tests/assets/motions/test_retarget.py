@@ -83,10 +83,9 @@ def test_every_shared_clip_imports_and_passes_the_quality_checks(
 ):
     clip = _clip(request, shared_motions, fmt, name)
     result = check_clip(clip)
-    # dog_turn00's feet still meet in a few frames of the turn (both planted, or both just
-    # lifting: a self-collision the retargeter does not undo yet); everything else passes,
-    # and every clip clears the floor under sag.
-    assert result.passed or name == "dog_turn00", quality_table([result])
+    # Every clip passes, dog_turn00 too since importer 5 (its feet met in 7 frames of the
+    # turn before: both planted, or a fore foot leaving where a hind one lands).
+    assert result.passed, quality_table([result])
     assert not result.kinematic_failures and result.sag_clearance >= 0
     assert clip.name == name and clip.motion_type == "imported" and clip.fps == 60.0
     assert clip.info["source_format"] == fmt
@@ -122,8 +121,7 @@ def test_trimmed_sessions_pass_too(shared_motions):
     clip = import_motion(turn, "dog-keypoints", trim="auto")
     assert clip.num_frames == 747 - 326 and clip.info["source_frames"] == [326, 747]
     quality = check_clip(clip)  # the turn's crossed fore legs are inside the trim
-    assert not quality.kinematic_failures and quality.sag_clearance >= 0, quality.failures
-    assert all(f.startswith("self-collision") for f in quality.failures)
+    assert quality.passed and quality.sag_clearance >= 0, quality.failures
     assert import_motion(walk, "dog-keypoints", trim=(100, 130)).num_frames == 30
     with pytest.raises(ClipFormatError, match="outside its 593 frames"):
         import_motion(walk, "dog-keypoints", trim=(500, 900))
@@ -253,6 +251,8 @@ def test_config_and_keypoints_are_validated():
         RetargetConfig(scale=0.0)
     with pytest.raises(ValueError, match="must be a number"):
         RetargetConfig(cutoff_hz="fast")
+    with pytest.raises(ValueError, match="settle_feet must be 3 or 4"):
+        RetargetConfig(settle_feet=2)
     with pytest.raises(ValueError, match=r"expected \(T, 4, 3\)"):
         Keypoints(np.zeros((5, 3, 3)), np.zeros((5, 3, 3)), 60.0)
     with pytest.raises(ValueError, match="non-finite"):
