@@ -58,7 +58,8 @@ standing with its rear calves almost flat, which the A1's PD sag would put on th
 comes out standing a little taller. ``info["clearance_adjusted_frames"]`` counts the frames
 the lift changed.
 
-Held poses (all four feet down, the source's trunk under ``settle_speed``, for 0.25 s or more)
+Held poses (three or four feet down (``settle_feet``: a fore foot stepping in place under a
+standing trunk stays in the run), the source's trunk under ``settle_speed``, for 0.25 s or more)
 must also stay clear as the robot settles on its PD servos (:mod:`quadmimic.assets.motions.
 settle`, simulated from rest): a dog stands with its hind paws ~10 cm forward of its hips,
 over which the A1 on kp = 50 tips back until a calf meets the floor. A held run that does not
@@ -74,7 +75,9 @@ the other leg (:mod:`quadmimic.assets.motions.retarget_separation`; stance feet 
 before that the stance locks of a pair or a side that are down together (or one just after
 the other: a hind paw landing in the fore paw's print) and nearer than ``stance_gap`` move
 apart, each by half of what is missing (step 5, inside the lock fit;
-``info["lock_separation_adjusted_frames"]``).
+``info["lock_separation_adjusted_frames"]``); and a swing foot that passes the other foot of
+its side at one fore-aft place, where no sideways move parts them, rises over it
+(``foot_gap``; counted with the swing separation).
 """
 
 from __future__ import annotations

@@ -16,7 +16,14 @@ that lands into the other), away from the front one; when both stand, nothing mo
 shift is a smooth curve over time at least the shortfall
 (:func:`~quadmimic.assets.motions.retarget_filters.cover`), so a swing bends around the
 other leg, faded in after lift-off and out before touchdown over ``ramp_seconds``: contact
-frames, and so every stance lock, are left as they are.
+frames, and so every stance lock, are left as they are. Two more cases (importer version 5):
+
+- a swing foot passing the other foot of its side at one fore-aft place (a hind paw landing
+  across the path of the fore paw leaving, as the paws swap sides in a fast turn) cannot be
+  parted sideways: the foot that lands later rises over the other (``foot_gap``, 3-D);
+- planted feet cannot move at all, so where two of a pair or a side are down together (or
+  one just after the other) too close, their stance locks move apart
+  (:func:`separate_locks`, called inside the lock fit).
 """
 
 from __future__ import annotations

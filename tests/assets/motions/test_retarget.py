@@ -109,7 +109,7 @@ def test_clip_lengths_follow_the_source(request, shared_motions):
     assert hopturn.num_frames == (frames - 1) * 60 // 24 + 1
 
 
-def test_trimmed_sessions_pass_too(shared_motions):
+def test_trim_points_are_read_and_a_trim_outside_the_file_is_refused(shared_motions):
     walk = shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt"
     turn = shared_motions / "dog_keypoints" / "dog_turn00_joint_pos.txt"
     assert read_trim_points(walk) == (90, None)
@@ -118,13 +118,20 @@ def test_trimmed_sessions_pass_too(shared_motions):
         0,
         None,
     )
+    assert import_motion(walk, "dog-keypoints", trim=(100, 130)).num_frames == 30
+    with pytest.raises(ClipFormatError, match="outside its 593 frames"):
+        import_motion(walk, "dog-keypoints", trim=(500, 900))
+
+
+# Nightly: the import is ~17 s; by default the real build's five trimmed sessions (trim
+# "auto", their source frames and their quality checked in test_real.py) cover the trim.
+@SLOW
+def test_the_trimmed_turn_passes_too(shared_motions):
+    turn = shared_motions / "dog_keypoints" / "dog_turn00_joint_pos.txt"
     clip = import_motion(turn, "dog-keypoints", trim="auto")
     assert clip.num_frames == 747 - 326 and clip.info["source_frames"] == [326, 747]
     quality = check_clip(clip)  # the turn's crossed fore legs are inside the trim
     assert quality.passed and quality.sag_clearance >= 0, quality.failures
-    assert import_motion(walk, "dog-keypoints", trim=(100, 130)).num_frames == 30
-    with pytest.raises(ClipFormatError, match="outside its 593 frames"):
-        import_motion(walk, "dog-keypoints", trim=(500, 900))
 
 
 @pytest.mark.parametrize(
