@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from quadmimic.assets.motions import real
 from quadmimic.assets.motions.builtin import trot_clip
-from quadmimic.assets.motions.clip import ClipFormatError
+from quadmimic.assets.motions.clip import ClipFormatError, load_clip
 from quadmimic.assets.motions.importers import (
     import_motion,
     laikago_config,
@@ -52,6 +53,14 @@ SOURCE_PARAMS = [
 ]
 
 
+def _in_real_build(fmt: str, name: str) -> bool:
+    """Whether the ``real`` dataset imports this file exactly as the importer's defaults do
+    (a whole dog session of its own name and no declared type: not looped, not trimmed)."""
+    whole = [s.name for s in real.SOURCES if s.motion_type == "imported" and not s.loop]
+    defaults = [s.name for s in real.SOURCES if s.trim is None and s.fmt == "dog-keypoints"]
+    return fmt == "dog-keypoints" and name in whole and name in defaults
+
+
 @functools.cache
 def _imported(shared: Path, fmt: str, name: str):
     """The shared file imported with the importer's defaults, once per test process."""
@@ -59,14 +68,24 @@ def _imported(shared: Path, fmt: str, name: str):
     return import_motion(_path(shared, fmt, name), fmt, robot=robot)
 
 
+def _clip(request, shared: Path, fmt: str, name: str):
+    """The default import of a shared file: the session's ``real`` build's clip where that
+    build made the same import (its 15 imports run once per session anyway), else imported."""
+    if not _in_real_build(fmt, name):
+        return _imported(shared, fmt, name)
+    home = request.getfixturevalue("real_home")
+    return load_clip(home / "motions" / real.REAL_DATASET / f"{name}.npz")
+
+
 @pytest.mark.parametrize(("fmt", "name"), SOURCE_PARAMS)
-def test_every_shared_clip_imports_and_passes_the_quality_checks(shared_motions, fmt, name):
-    clip = _imported(shared_motions, fmt, name)
+def test_every_shared_clip_imports_and_passes_the_quality_checks(
+    request, shared_motions, fmt, name
+):
+    clip = _clip(request, shared_motions, fmt, name)
     result = check_clip(clip)
-    # dog_turn00's feet still meet in a few frames of the turn (both planted, or both just
-    # lifting: a self-collision the retargeter does not undo yet); everything else passes,
-    # and every clip clears the floor under sag.
-    assert result.passed or name == "dog_turn00", quality_table([result])
+    # Every clip passes, dog_turn00 too since importer 5 (its feet met in 7 frames of the
+    # turn before: both planted, or a fore foot leaving where a hind one lands).
+    assert result.passed, quality_table([result])
     assert not result.kinematic_failures and result.sag_clearance >= 0
     assert clip.name == name and clip.motion_type == "imported" and clip.fps == 60.0
     assert clip.info["source_format"] == fmt
@@ -78,10 +97,10 @@ def test_every_shared_clip_imports_and_passes_the_quality_checks(shared_motions,
     assert heading[0] > 0.95 * np.linalg.norm(heading)
 
 
-def test_clip_lengths_follow_the_source(shared_motions):
+def test_clip_lengths_follow_the_source(request, shared_motions):
     # The dog captures are 60 Hz already; hopturn is 24 Hz and is resampled to 60 Hz.
     rows = (shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt").read_text()
-    walk = _imported(shared_motions, "dog-keypoints", "dog_walk00")
+    walk = _clip(request, shared_motions, "dog-keypoints", "dog_walk00")
     assert walk.num_frames == len(rows.splitlines())
     frames = len(
         json.loads((shared_motions / "laikago_clips" / "hopturn.txt").read_text())["Frames"]
@@ -90,7 +109,7 @@ def test_clip_lengths_follow_the_source(shared_motions):
     assert hopturn.num_frames == (frames - 1) * 60 // 24 + 1
 
 
-def test_trimmed_sessions_pass_too(shared_motions):
+def test_trim_points_are_read_and_a_trim_outside_the_file_is_refused(shared_motions):
     walk = shared_motions / "dog_keypoints" / "dog_walk00_joint_pos.txt"
     turn = shared_motions / "dog_keypoints" / "dog_turn00_joint_pos.txt"
     assert read_trim_points(walk) == (90, None)
@@ -99,14 +118,20 @@ def test_trimmed_sessions_pass_too(shared_motions):
         0,
         None,
     )
-    clip = import_motion(turn, "dog-keypoints", trim="auto")
-    assert clip.num_frames == 747 - 326 and clip.info["source_frames"] == [326, 747]
-    quality = check_clip(clip)  # the turn's crossed fore legs are inside the trim
-    assert not quality.kinematic_failures and quality.sag_clearance >= 0, quality.failures
-    assert all(f.startswith("self-collision") for f in quality.failures)
     assert import_motion(walk, "dog-keypoints", trim=(100, 130)).num_frames == 30
     with pytest.raises(ClipFormatError, match="outside its 593 frames"):
         import_motion(walk, "dog-keypoints", trim=(500, 900))
+
+
+# Nightly: the import is ~17 s; by default the real build's five trimmed sessions (trim
+# "auto", their source frames and their quality checked in test_real.py) cover the trim.
+@SLOW
+def test_the_trimmed_turn_passes_too(shared_motions):
+    turn = shared_motions / "dog_keypoints" / "dog_turn00_joint_pos.txt"
+    clip = import_motion(turn, "dog-keypoints", trim="auto")
+    assert clip.num_frames == 747 - 326 and clip.info["source_frames"] == [326, 747]
+    quality = check_clip(clip)  # the turn's crossed fore legs are inside the trim
+    assert quality.passed and quality.sag_clearance >= 0, quality.failures
 
 
 @pytest.mark.parametrize(
@@ -233,6 +258,8 @@ def test_config_and_keypoints_are_validated():
         RetargetConfig(scale=0.0)
     with pytest.raises(ValueError, match="must be a number"):
         RetargetConfig(cutoff_hz="fast")
+    with pytest.raises(ValueError, match="settle_feet must be 3 or 4"):
+        RetargetConfig(settle_feet=2)
     with pytest.raises(ValueError, match=r"expected \(T, 4, 3\)"):
         Keypoints(np.zeros((5, 3, 3)), np.zeros((5, 3, 3)), 60.0)
     with pytest.raises(ValueError, match="non-finite"):
