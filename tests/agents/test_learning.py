@@ -9,7 +9,8 @@ defaults' 100 envs, 224 k steps, took 203 s). Its curves that day, evaluated eve
 iterations (seed 0 is the test's): seed 0 2.51 2.46 2.32 1.82 0.70 2.05 m, seed 1 2.65 2.66
 2.54 2.47 1.92 0.72, seed 2 2.53 2.36 2.16 1.60 1.08 0.76 (seeds 3 and 4: best 0.83 and
 0.47): flat until iteration ~45, then the drop. The same config with a constant learning
-rate of 1e-10 stays at 2.54 m at every evaluation, its reward ratio 1.01.
+rate of 1e-10 stays at 2.54 m at every evaluation, its reward ratio 1.01; with PPO's
+advantages negated, the test fails at its first check.
 
 What makes it cheap, each a training-only setting (the evaluation runs the whole 10 s clip
 from its start as always): 2 s training episodes, so that most samples come from the first
