@@ -23,24 +23,23 @@ WITH_WARP = BACKENDS + (["warp"] if available_backends()["warp"] else [])
 
 
 # The modules of half a minute or more on one worker (2026-12-20, `-n 2`; each figure depends
-# on what runs beside it): the learning run 188-268 s, the real build 99-140 s, the browser
-# 70-140 s, the worker processes 45-90 s, then 25-70 s each (Warp's only with the gpu extra).
-# They run first, longest first: a long module drawn last leaves one worker alone with it
-# while the other idles (the learning run did, for 3 of the suite's 12 min). Within each
-# group the order stays pytest-randomly's shuffle.
+# on what runs beside it): the learning run about 80 s, the real build about 70 s, the worker
+# processes 45-90 s, then 25-70 s each (Warp's only with the gpu extra). They run first,
+# longest first: a long module drawn last leaves one worker alone with it while the other
+# idles (the learning run did, for 3 of the suite's 12 min). Within each group the order
+# stays pytest-randomly's shuffle.
 LONG_MODULES = (
     "tests/agents/test_learning.py",
     "tests/assets/motions/test_real.py",
     "tests/experiments/test_workers.py",
-    "tests/reports/test_html_browser.py",
     "tests/experiments/test_data_dir_marker.py",
     "tests/agents/test_checkpoint_resume.py",
     "tests/agents/test_resume.py",
     "tests/envs/backends/test_warp_backend.py",
-    "tests/assets/motions/test_retarget.py",
     "tests/experiments/test_sweep.py",
     "tests/agents/test_checkpoint_payloads.py",
     "tests/experiments/test_registry_concurrency.py",
+    "tests/assets/motions/test_retarget.py",
 )
 
 
