@@ -10,6 +10,7 @@ together by a barrier; no error and every cell exactly once.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import os
 import subprocess
@@ -85,8 +86,17 @@ def test_four_processes_register_one_grid_on_fresh_directories(tmp_path, monkeyp
             context.Process(target=_register, args=(str(home), url, barrier, errors))
             for _ in range(PROCESSES)
         ]
-        for p in procs:
-            p.start()
+        # A fork child that garbage-collects what this worker's earlier tests left for the
+        # collector can hang: a MuJoCo rollout's destructor waited forever in
+        # pthread_cond_destroy on a thread pool that exists only in the parent (seen
+        # 2026-12-20). Collect here, and freeze what is left so the children never scan it.
+        gc.collect()
+        gc.freeze()
+        try:
+            for p in procs:
+                p.start()
+        finally:
+            gc.unfreeze()
         for p in procs:
             p.join(timeout=120)
         codes = [p.exitcode for p in procs]
