@@ -22,6 +22,7 @@ from optuna.trial import TrialState
 
 from quadmimic.experiments.grid import KEY_ATTR, RunRequest, grid_name, prepare
 from quadmimic.experiments.queue import open_storage
+from tests.bench_in_process import run_bench
 
 GRID = ["obs_window", "--preset", "smoke", "--seeds", "2", "--heartbeat", "1"]
 # The killed worker's grid: one seed, two cells (the victim's and one more), each trained once.
@@ -115,7 +116,10 @@ def test_a_killed_workers_cell_is_finished_by_another(storage_url):
     os.kill(first.pid, signal.SIGKILL)
     first.wait()
 
-    second = _run_bench("worker", *KILLED_GRID, "--storage", storage_url)
+    # The finishing worker runs in this process (the one killed had to be a process of its own).
+    second = run_bench(
+        "worker", *KILLED_GRID, "--storage", storage_url, home=os.environ["QUADMIMIC_HOME"]
+    )
     assert second.returncode == 0, second.stderr[-3000:]
     study = _study(storage_url, seeds=1)
     _assert_each_cell_done_once(study, cells=2)
