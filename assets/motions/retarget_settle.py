@@ -33,7 +33,7 @@ def held_frames(
     moving = np.linalg.norm(np.gradient(centre, 1.0 / fps, axis=0), axis=1)
     width = max(1, round(0.1 * fps))
     slow = np.convolve(moving, np.ones(width) / width, mode="same") < speed
-    held = slow & (contacts.all(1) if min_feet >= 4 else contacts.sum(1) >= min_feet)
+    held = slow & (contacts.sum(1) >= min_feet)
     starts, ends, values = runs(held)
     for s, e, v in zip(starts, ends, values, strict=True):
         if v and e - s < min_seconds * fps:
